@@ -1,0 +1,29 @@
+"""``lce-car``: the project's command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from lce_car_ros import __version__
+from lce_car_ros.cli import schema, simulate
+from lce_car_ros.cli._common import PROG, OneLineParser, dispatch
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog=PROG, description="Digital twin of the LCE-engined self-propelled car.")
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
+    # One line per subcommand module; each module's register() adds its parser.
+    for module in (simulate, schema):
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return dispatch(argv, build_parser)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

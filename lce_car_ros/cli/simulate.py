@@ -1,0 +1,101 @@
+"""``lce-car simulate``: one offline run of the physics core."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+from lce_car_ros.cli._common import (
+    UsageError,
+    add_parameter_options,
+    parameters_from,
+    print_json,
+    write_new_file,
+)
+from lce_car_ros.core.metrics import summarize
+from lce_car_ros.core.schema import Parameters
+from lce_car_ros.core.solvers import RunSettings, get_solver, methods
+from lce_car_ros.core.solvers.base import COL_TEMPERATURE, Trajectory
+from lce_car_ros.core.units import Scales
+
+DEFAULT_T_END = 1000.0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser(
+        "simulate", help="integrate the model offline and print its summary",
+        description="Integrate the model offline (times in the paper's units τ) and print its summary.",
+    )
+    add_parameter_options(p)
+    p.add_argument("--method", default="rk4", help=f"solver: {' | '.join(methods())} (default rk4)")
+    p.add_argument("--dt", type=float, default=1e-3, help="rk4 step in τ (default 1e-3)")
+    p.add_argument("--t-end", type=float, default=DEFAULT_T_END, help=f"end time in τ (default {DEFAULT_T_END:g})")
+    p.add_argument("--sample-dt", type=float, default=0.01, help="spacing of stored samples in τ (default 0.01)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--csv", metavar="FILE", help="write the sampled time series to a new CSV file")
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    parameters = parameters_from(args)
+    solver = get_solver(args.method)
+    settings = RunSettings(t_end=args.t_end, dt=args.dt, sample_dt=args.sample_dt)
+    if args.csv:
+        _check_new(args.csv)
+    wall = time.perf_counter()
+    trajectory = solver.solve(parameters, settings)
+    summary = summarize(trajectory)
+    if args.csv:
+        write_new_file(args.csv, lambda tmp: write_csv(trajectory, tmp))
+    payload = {
+        **summary.as_dict(),
+        "method": trajectory.method,
+        "steps": trajectory.steps,
+        "compute_s": trajectory.compute_s,
+        "wall_s": time.perf_counter() - wall,
+        "t_end": settings.t_end,
+        "dt": settings.dt if trajectory.method == "rk4" else None,
+        "parameters": parameters.as_dict(),
+    }
+    if args.json:
+        print_json(payload)
+    else:
+        _print_human(payload, parameters)
+    return 0
+
+
+def _check_new(path: str) -> None:
+    if Path(path).exists():
+        raise UsageError(f"{path}: already exists; refusing to overwrite it (choose a new path)")
+
+
+def _print_human(payload: dict[str, object], parameters: Parameters) -> None:
+    scales = Scales.of(parameters)
+    speed = payload["mean_speed"]
+    print(f"pattern      {payload['pattern']}")
+    if isinstance(speed, float):
+        print(f"mean speed   {speed:.6g} L_i/τ  ({scales.speed(speed):.6g} m/s)")
+    for key, unit in (("amplitude", "L_i"), ("period", "τ per 2π/n"), ("net_work", "m L_i²/τ² per cycle")):
+        value = payload[key]
+        print(f"{key:<12} {value:.6g} {unit}" if isinstance(value, float) else f"{key:<12} -")
+    print(f"cycles       {payload['cycles']}   energy residual {payload['energy_residual']:.2e}")
+    print(f"method       {payload['method']}, {payload['steps']} steps in {payload['compute_s']:.3f} s")
+
+
+def write_csv(trajectory: Trajectory, path: Path) -> None:
+    """Columns: t, theta, omega, speed, work_*, T_i..., x_i... (dimensionless, see docs)."""
+    p = trajectory.parameters
+    n = p.tube_count
+    header = ["t", "theta", "omega", "speed", "work_drive", "work_damping", "work_rolling"]
+    header += [f"temperature_{i}" for i in range(n)] + [f"displacement_{i}" for i in range(n)]
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(header)
+        for row in trajectory.samples:
+            temps = row[COL_TEMPERATURE:]
+            writer.writerow(
+                [repr(float(v)) for v in (*row[:3], row[2] * p.wheel_radius, *row[3:6], *temps)]
+                + [repr(float(p.displacement_gain * v)) for v in temps]
+            )

@@ -1,0 +1,1 @@
+"""ROS-free physics core: parameter schema, model equations, solvers, metrics."""

@@ -1,0 +1,191 @@
+"""Loading parameter files and ``NAME=VALUE`` overrides, validated against the schema.
+
+A parameter file is a ROS 2 params file (usable with ``--ros-args --params-file``)::
+
+    /**:
+      ros__parameters:
+        limit_temperature: 1.0
+
+Node-name keys (``light_source:``) are accepted too and merged; a flat mapping of
+parameter names is accepted for convenience. YAML is read with a safe loader; duplicate
+keys, unknown names and bad values are reported with their line.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from lce_car_ros.core.errors import ConfigError, ParameterError
+from lce_car_ros.core.schema import Parameters, spec
+
+ROS_PARAMETERS_KEY = "ros__parameters"
+
+
+@dataclass(frozen=True)
+class _Located:
+    """A scalar value with the line it came from (1-based)."""
+
+    value: object
+    line: int
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """Safe loader that refuses duplicate keys and remembers each scalar's line."""
+
+
+def _construct_mapping(loader: _StrictLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:  # noqa: ARG001
+    seen: dict[object, int] = {}
+    result: dict[Any, Any] = {}
+    for key_node, value_node in node.value:
+        key = loader.construct_object(key_node, deep=True)
+        line = key_node.start_mark.line + 1
+        if not isinstance(key, (str, int, float, bool)) or key is None:
+            raise ConfigError(loader.name, f"mapping key {key!r} is not a name", line)
+        if key in seen:
+            raise ConfigError(loader.name, f"duplicate key {key!r} (first at line {seen[key]})", line)
+        seen[key] = line
+        value = loader.construct_object(value_node, deep=True)
+        if isinstance(value_node, yaml.ScalarNode) and value_node.style is None and isinstance(value, str):
+            value = _number_like_ros(value)
+        if isinstance(value_node, (yaml.ScalarNode, yaml.SequenceNode)):
+            value = _Located(value, value_node.start_mark.line + 1)
+        result[key] = (value, line)
+    return result
+
+
+def _number_like_ros(text: str) -> object:
+    """Plain scalars such as ``1e-3`` are numbers to ROS's params parser (strtod), not strings."""
+    try:
+        return float(text) if text.strip().lower() not in {"nan", "inf", "-inf", "+inf", "infinity"} else text
+    except ValueError:
+        return text
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _parse(text: str, source: str) -> Any:
+    loader = _StrictLoader(text)
+    loader.name = source
+    try:
+        return loader.get_single_data()
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        line = mark.line + 1 if mark is not None else None
+        raise ConfigError(source, f"malformed YAML: {exc.problem or exc}", line) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, f"malformed YAML: {exc}") from None
+    finally:
+        loader.dispose()
+
+
+def _flatten(document: Any, source: str) -> dict[str, _Located]:
+    """Collect parameter values from a ROS params document or a flat mapping."""
+    if document is None:
+        return {}
+    if not isinstance(document, dict):
+        raise ConfigError(source, "expected a mapping of node names to 'ros__parameters' (or of parameter names)", 1)
+    is_ros = any(isinstance(v, dict) and ROS_PARAMETERS_KEY in v for v, _ in document.values())
+    if not is_ros:
+        return _collect(document, source)
+    merged: dict[str, _Located] = {}
+    for node_name, (section, line) in document.items():
+        if not isinstance(section, dict) or ROS_PARAMETERS_KEY not in section:
+            raise ConfigError(source, f"node {node_name!r} has no 'ros__parameters' mapping", line)
+        extra = [k for k in section if k != ROS_PARAMETERS_KEY]
+        if extra:
+            raise ConfigError(source, f"unknown key {extra[0]!r} beside 'ros__parameters'", section[extra[0]][1])
+        params, params_line = section[ROS_PARAMETERS_KEY]
+        if params is None:
+            continue
+        if not isinstance(params, dict):
+            raise ConfigError(source, "'ros__parameters' must be a mapping of names to values", params_line)
+        for name, located in _collect(params, source).items():
+            if name in merged and merged[name].value != located.value:
+                raise ConfigError(
+                    source, f"parameter {name!r} given twice with different values (also line {merged[name].line})",
+                    located.line,
+                )
+            merged[name] = located
+    return merged
+
+
+def _collect(mapping: dict[Any, Any], source: str) -> dict[str, _Located]:
+    out: dict[str, _Located] = {}
+    for name, (value, line) in mapping.items():
+        if not isinstance(value, _Located):
+            raise ConfigError(source, f"parameter {name!r}: got a mapping; allowed: a number", line)
+        out[str(name)] = _Located(value.value, line)
+    return out
+
+
+def parse_parameter_text(text: str, source: str = "<string>", base: Parameters | None = None) -> Parameters:
+    """Validate the parameters of YAML ``text`` over ``base``."""
+    values = _flatten(_parse(text, source), source)
+    current = base or Parameters()
+    checked: dict[str, object] = {}
+    for name, located in values.items():
+        try:
+            checked[name] = spec(name).coerce(located.value)
+        except ParameterError as exc:
+            raise ConfigError(source, str(exc), located.line) from None
+    try:
+        return Parameters.from_mapping(checked, base=current)
+    except ParameterError as exc:
+        line = values[exc.name].line if exc.name in values else None
+        raise ConfigError(source, str(exc), line) from None
+
+
+def load_parameters(path: str | Path, base: Parameters | None = None) -> Parameters:
+    """Read and validate a parameter file; :class:`ConfigError` names the file and line."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ConfigError(source, "not a UTF-8 text file") from None
+    except OSError as exc:
+        raise ConfigError(source, f"cannot read: {exc.strerror or exc}") from None
+    return parse_parameter_text(text, source, base)
+
+
+def parse_assignment(text: str) -> tuple[str, float | int]:
+    """``NAME=VALUE`` → (name, validated value)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise ParameterError(text, text, "NAME=VALUE with a known parameter name")
+    return name.strip(), spec(name.strip()).parse_text(value)
+
+
+def apply_assignments(assignments: Iterable[str], base: Parameters) -> Parameters:
+    """Apply ``NAME=VALUE`` overrides over ``base``."""
+    changes: dict[str, object] = {}
+    for text in assignments:
+        name, value = parse_assignment(text)
+        changes[name] = value
+    return Parameters.from_mapping(changes, base=base)
+
+
+def to_ros_params_yaml(parameters: Parameters, header: str = "") -> str:
+    """A ROS 2 params file (``/**: ros__parameters:``) holding every parameter of the schema."""
+    lines = [f"# {line}" if line else "#" for line in header.splitlines()]
+    lines += ["/**:", f"  {ROS_PARAMETERS_KEY}:"]
+    for name, value in parameters:
+        s = spec(name)
+        lines.append(f"    # {s.symbol} [{s.unit}] {s.allowed_text()}: {s.description}")
+        lines.append(f"    {name}: {value!r}")
+    return "\n".join(lines) + "\n"
+
+
+def resolved_parameters(
+    config: str | Path | None = None, assignments: Iterable[str] = (), base: Mapping[str, object] | None = None
+) -> Parameters:
+    """Defaults, then ``base``, then the file, then ``NAME=VALUE`` overrides."""
+    parameters = Parameters.from_mapping(base or {})
+    if config is not None:
+        parameters = load_parameters(config, parameters)
+    return apply_assignments(assignments, parameters)

@@ -1,0 +1,156 @@
+"""The model's equations (MODEL.md; paper eqs. 3, 6–7, 13–17), dimensionless throughout.
+
+All functions are numba-compiled scalar kernels over a packed parameter vector so that the
+solvers (fixed-step, event-accurate and batch) evaluate exactly the same arithmetic.
+
+State: wheel angle θ [rad], angular velocity ω [1/τ], rope temperature rises T_i [T_e],
+i = 0..n−1 for tube i at phase φ_i = 2π i / n.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+from numba import njit
+
+from lce_car_ros.core.schema import Parameters
+
+FloatArray = npt.NDArray[np.float64]
+
+TWO_PI = 2.0 * math.pi
+
+# Layout of the packed parameter vector.
+P_LIMIT_TEMPERATURE = 0
+P_ZONE_ANGLE = 1
+P_GAIN = 2  # k_l α / (k_s + k_l)
+P_GRAVITY = 3
+P_DAMPING = 4
+P_OFFSET = 5
+P_INERTIA = 6  # 3 M R²
+P_STICTION = 7  # 2 g δ M
+P_TUBES = 8
+P_RADIUS = 9
+PACKED_SIZE = 10
+
+
+def pack(parameters: Parameters) -> FloatArray:
+    """The packed parameter vector (shape ``(PACKED_SIZE,)``) the kernels read."""
+    packed = np.empty(PACKED_SIZE)
+    packed[P_LIMIT_TEMPERATURE] = parameters.limit_temperature
+    packed[P_ZONE_ANGLE] = parameters.illumination_angle
+    packed[P_GAIN] = parameters.displacement_gain
+    packed[P_GRAVITY] = parameters.gravity
+    packed[P_DAMPING] = parameters.damping
+    packed[P_OFFSET] = parameters.ball_offset
+    packed[P_INERTIA] = parameters.inertia
+    packed[P_STICTION] = parameters.stiction_torque
+    packed[P_TUBES] = parameters.tube_count
+    packed[P_RADIUS] = parameters.wheel_radius
+    return packed
+
+
+@njit(cache=True)
+def tube_phase(i: int, n: int) -> float:
+    """φ_i = 2π i / n for 0-based tube index ``i``."""
+    return TWO_PI * i / n
+
+
+@njit(cache=True)
+def zone_position(theta: float, phase: float) -> float:
+    """ψ = mod(θ + φ, 2π) ∈ [0, 2π)."""
+    psi = (theta + phase) % TWO_PI
+    return psi if psi < TWO_PI else 0.0
+
+
+@njit(cache=True)
+def is_lit(theta: float, phase: float, zone_angle: float) -> bool:
+    """The paper's rule: lit when 0 ≤ mod(θ + φ, 2π) ≤ θ0."""
+    return zone_position(theta, phase) <= zone_angle
+
+
+@njit(cache=True)
+def gravity_torque(theta: float, displacement: FloatArray, packed: FloatArray) -> float:
+    """Σ g cos(θ0/2 − θ − φ_i) x_i: the driving part of M_F (eq. 3)."""
+    n = displacement.shape[0]
+    half_zone = 0.5 * packed[P_ZONE_ANGLE]
+    total = 0.0
+    for i in range(n):
+        total += math.cos(half_zone - theta - tube_phase(i, n)) * displacement[i]
+    return float(packed[P_GRAVITY] * total)
+
+
+@njit(cache=True)
+def damping_coefficient(displacement: FloatArray, packed: FloatArray) -> float:
+    """β Σ (x_i + L0)²: M_F's damping part is minus this times ω (eq. 3)."""
+    total = 0.0
+    for i in range(displacement.shape[0]):
+        r = displacement[i] + packed[P_OFFSET]
+        total += r * r
+    return float(packed[P_DAMPING] * total)
+
+
+@njit(cache=True)
+def wheel_rates(
+    theta: float, omega: float, direction: float, displacement: FloatArray, packed: FloatArray, out: FloatArray
+) -> None:
+    """Write d/dt of (θ, ω, W_drive, W_damping, W_rolling) into ``out`` (shape (5,)).
+
+    ``direction`` is sgn(ω) of the current sliding phase (±1); eq. (17):
+    dω/dt = M_F / (3 M R²) − 2 g δ / (3 R²) · sgn(ω). The work integrals satisfy
+    d/dt(3/2 M R² ω²) = W_drive' − W_damping' − W_rolling'.
+    """
+    drive = gravity_torque(theta, displacement, packed)
+    damp = damping_coefficient(displacement, packed)
+    inertia = packed[P_INERTIA]
+    out[0] = omega
+    out[1] = (drive - damp * omega - packed[P_STICTION] * direction) / inertia
+    out[2] = drive * omega
+    out[3] = damp * omega * omega
+    out[4] = packed[P_STICTION] * direction * omega
+
+
+def kinetic_energy(omega: FloatArray | float, parameters: Parameters) -> FloatArray | float:
+    """E = 3/2 M R² ω², the energy whose balance eq. (17) expresses."""
+    return 0.5 * parameters.inertia * np.square(omega)
+
+
+def displacement(temperature: FloatArray | float, parameters: Parameters) -> FloatArray | float:
+    """Ball displacement x_i = k_l α T_i / (k_s + k_l) (eq. 6), in L_i."""
+    return parameters.displacement_gain * np.asarray(temperature)
+
+
+def rope_length(temperature: FloatArray | float, parameters: Parameters) -> FloatArray | float:
+    """Current LCE rope length L/L_i = 1 − x_i: the ball moves out by x_i as the rope shortens."""
+    return 1.0 - parameters.displacement_gain * np.asarray(temperature)
+
+
+def rope_tension(temperature: FloatArray | float, parameters: Parameters) -> FloatArray | float:
+    """Rope tension F_l = k_s x_i (eq. 4–5: it balances the spring), in m L_i / τ²."""
+    return parameters.spring_stiffness * parameters.displacement_gain * np.asarray(temperature)
+
+
+def breakaway_delay(
+    theta: float, temperature: FloatArray, lit: npt.NDArray[np.bool_], parameters: Parameters
+) -> float:
+    """Time until a wheel at rest at ``theta`` breaks free, or ``inf`` if it never does.
+
+    At rest, every T_i relaxes with rate 1 towards T0 (lit) or 0 (dark), so the driving
+    torque is exactly A + B e^(−s); it breaks free when |A + B e^(−s)| exceeds 2 g δ M.
+    """
+    n = temperature.shape[0]
+    phases = TWO_PI * np.arange(n) / n
+    weights = parameters.gravity * parameters.displacement_gain * np.cos(
+        0.5 * parameters.illumination_angle - theta - phases
+    )
+    target = np.where(lit, parameters.limit_temperature, 0.0)
+    a = float(np.dot(weights, target))
+    b = float(np.dot(weights, temperature - target))
+    threshold = parameters.stiction_torque
+    if abs(a + b) > threshold:
+        return 0.0
+    if abs(a) <= threshold or b == 0.0:
+        return math.inf
+    decay = (math.copysign(threshold, a) - a) / b  # e^(−s) at breakaway, in (0, 1)
+    return -math.log(decay) if 0.0 < decay < 1.0 else math.inf

@@ -1,0 +1,39 @@
+"""Shared fixtures. Every DDS participant a test starts stays on loopback, in its own domain."""
+
+from __future__ import annotations
+
+import itertools
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+
+# Loopback only, for this process and every child it starts.
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+
+# Domain ids 0..101 are safe on Linux; give each test its own, offset by the worker's pid so
+# parallel runs on one machine do not meet.
+_BASE_DOMAIN = (os.getpid() * 7) % 60
+_domains = itertools.count()
+
+
+def _next_domain() -> int:
+    return 10 + (_BASE_DOMAIN + next(_domains)) % 90
+
+
+@pytest.fixture
+def ros_domain(monkeypatch: pytest.MonkeyPatch) -> Iterator[int]:
+    """A test-unique ROS_DOMAIN_ID, set in the environment for the test and its children."""
+    domain = _next_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    yield domain
+
+
+@pytest.fixture
+def repo() -> Path:
+    return REPO
