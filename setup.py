@@ -87,6 +87,5 @@ setup(
     description="ROS 2 digital twin of a light-fuelled LCE-engined self-propelled car",
     license="Apache-2.0",
     python_requires=">=3.10",
-    tests_require=["pytest"],
     entry_points={"console_scripts": [f"{name} = {target}" for name, target in console.items()]},
 )
