@@ -57,3 +57,12 @@ def test_assignments():
     assert (p.gravity, p.tube_count) == (5.0, 3)
     with pytest.raises(ParameterError):
         apply_assignments(["gravity"], Parameters())
+
+
+def test_parameters_doc_table_is_generated_from_the_schema(repo):
+    from lce_car_ros.cli.schema import markdown_table
+
+    text = (repo / "docs" / "parameters.md").read_text()
+    start = text.index("<!-- BEGIN GENERATED TABLE -->\n") + len("<!-- BEGIN GENERATED TABLE -->\n")
+    end = text.index("<!-- END GENERATED TABLE -->")
+    assert text[start:end] == markdown_table()

@@ -31,6 +31,7 @@ from lce_car_ros.core.model import (
     pack,
     wheel_rates,
 )
+from lce_car_ros.core.errors import SolverError
 from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.solvers.base import EventKind, RunSettings, Trajectory, register
 
@@ -190,15 +191,18 @@ class _Run:
             t_eval=t_eval,
         )
         self.rhs_evaluations += int(sol.nfev)
-        for j in range(sol.t.shape[0]):
-            ts = float(sol.t[j])
+        if sol.status < 0:
+            raise SolverError(f"reference: integration failed at t = {t_start!r}: {sol.message}")
+        times = np.asarray(sol.t, dtype=float)  # scipy returns a list when no t_eval point was reached
+        for j in range(times.shape[0]):
+            ts = float(times[j])
             temps = target + (start_temps - target) * math.exp(-(ts - t_start))
             self.samples.append(self._row(ts, sol.y[0, j], sol.y[1, j], sol.y[2:, j], temps))
-        self.next_sample += sol.t.shape[0]
+        self.next_sample += times.shape[0]
 
         fired = [k for k in range(2) if sol.t_events[k].size]
         if not fired:
-            y_end = sol.y[:, -1] if sol.t.size else y0
+            y_end = sol.y[:, -1] if times.size else y0
             self.t = self.t_end
             self.theta, self.omega = float(y_end[0]), float(y_end[1])
             self.work = np.array(y_end[2:], dtype=float)
