@@ -17,7 +17,8 @@ def test_simulate_json_has_the_contract_fields(capsys):
     code, out, err = run_cli(capsys, "simulate", "--json", "--t-end", "200")
     assert code == 0, err
     data = json.loads(out)
-    for key in ("pattern", "mean_speed", "amplitude", "period", "net_work", "method", "steps", "compute_s", "parameters"):
+    keys = ("pattern", "mean_speed", "amplitude", "period", "net_work", "method", "steps", "compute_s", "parameters")
+    for key in keys:
         assert key in data
     assert data["pattern"] == "self-propulsion"
     assert data["method"] == "rk4" and data["steps"] == 200_000

@@ -13,7 +13,10 @@ def test_default_yaml_is_generated_from_the_schema(repo):
 
 
 def test_ros_params_file_with_node_sections():
-    text = "light_source:\n  ros__parameters:\n    limit_temperature: 0.5\nlce_engine:\n  ros__parameters:\n    damping: 2\n"
+    text = (
+        "light_source:\n  ros__parameters:\n    limit_temperature: 0.5\n"
+        "lce_engine:\n  ros__parameters:\n    damping: 2\n"
+    )
     p = parse_parameter_text(text)
     assert (p.limit_temperature, p.damping) == (0.5, 2.0)
 
