@@ -12,7 +12,7 @@
     gravity: 10.0
     # β [m/τ] a finite number in [0, 100]: Damping factor of the ball motion, β τ / m (eq. 3).
     damping: 0.01
-    # R [L_i] a finite number in (0, 1000]: Wheel (and turntable) radius R / L_i.
+    # R [L_i] a finite number in [0.01, 1000]: Wheel (and turntable) radius R / L_i.
     wheel_radius: 2.5
     # k_l [m/τ²] a finite number in (0, 1000000]: Elastic stiffness of the LCE rope, k_l τ² / m.
     lce_stiffness: 10.0
@@ -20,7 +20,7 @@
     spring_stiffness: 10.0
     # δ [L_i] a finite number in [0, 10]: Rolling resistance coefficient δ / L_i; rolling torque 2 g δ M (eq. 8).
     rolling_resistance: 0.01
-    # M [1] a finite number in (0, 1000000]: Wheel mass over ball mass, M / m (eq. 17; the paper gives no value).
+    # M [1] a finite number in [0.001, 1000000]: Wheel mass over ball mass, M / m (eq. 17; the paper gives no value).
     mass_ratio: 1.0
     # L0 [L_i] a finite number in [0, 1000]: Distance from the ball to the turntable centre, L0 / L_i (Table 1: 2–4).
     ball_offset: 3.0
@@ -30,11 +30,11 @@
     initial_angle: 5.497787143782138
     # w0 [1/τ] a finite number in [-1000, 1000]: Wheel angular velocity at t = 0 (eq. 18).
     initial_angular_velocity: 1.0
-    # τ [s] a finite number in (0, 1000000]: Thermal characteristic time ρc/K: one dimensionless time unit in seconds.
+    # τ [s] a finite number in [1e-06, 1000]: Thermal characteristic time ρc/K: one dimensionless time unit in seconds.
     time_scale: 0.1
-    # L_i [m] a finite number in (0, 1000]: Initial LCE rope length: one dimensionless length unit in metres.
+    # L_i [m] a finite number in [1e-06, 1000]: Initial LCE rope length: one dimensionless length unit in metres.
     length_scale: 0.02
-    # m [kg] a finite number in (0, 1000]: Mass of one ball: the mass unit, in kilograms.
+    # m [kg] a finite number in [1e-09, 1000]: Mass of one ball: the mass unit, in kilograms.
     ball_mass: 0.01
-    # T_e [K] a finite number in (0, 10000]: Ambient temperature: the temperature unit, in kelvin.
+    # T_e [K] a finite number in [1, 10000]: Ambient temperature: the temperature unit, in kelvin.
     ambient_temperature: 293.15

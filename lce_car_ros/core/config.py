@@ -70,18 +70,25 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 
 
 def _parse(text: str, source: str) -> Any:
-    loader = _StrictLoader(text)
+    try:
+        loader = _StrictLoader(text)  # the reader already refuses control characters
+    except yaml.YAMLError as exc:
+        raise ConfigError(source, f"malformed YAML: {_one_line(exc)}") from None
     loader.name = source
     try:
         return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
         line = mark.line + 1 if mark is not None else None
-        raise ConfigError(source, f"malformed YAML: {exc.problem or exc}", line) from None
+        raise ConfigError(source, f"malformed YAML: {exc.problem or _one_line(exc)}", line) from None
     except yaml.YAMLError as exc:
-        raise ConfigError(source, f"malformed YAML: {exc}") from None
+        raise ConfigError(source, f"malformed YAML: {_one_line(exc)}") from None
     finally:
         loader.dispose()
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 def _flatten(document: Any, source: str) -> dict[str, _Located]:

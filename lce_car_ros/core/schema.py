@@ -198,7 +198,7 @@ class Parameters:
         "Damping factor of the ball motion, β τ / m (eq. 3).",
     )
     wheel_radius: float = _param(
-        "R", 2.5, "L_i", Interval(0.0, 1000.0, low_open=True), _V,
+        "R", 2.5, "L_i", Interval(0.01, 1000.0), _V,
         "Wheel (and turntable) radius R / L_i.",
     )
     lce_stiffness: float = _param(
@@ -214,7 +214,7 @@ class Parameters:
         "Rolling resistance coefficient δ / L_i; rolling torque 2 g δ M (eq. 8).",
     )
     mass_ratio: float = _param(
-        "M", 1.0, "1", Interval(0.0, 1.0e6, low_open=True), _V,
+        "M", 1.0, "1", Interval(0.001, 1.0e6), _V,
         "Wheel mass over ball mass, M / m (eq. 17; the paper gives no value).",
     )
     ball_offset: float = _param(
@@ -237,22 +237,22 @@ class Parameters:
         group=Group.INITIAL, read_only=True,
     )
     time_scale: float = _param(
-        "τ", 0.1, "s", Interval(0.0, 1.0e6, low_open=True), _V,
+        "τ", 0.1, "s", Interval(1.0e-6, 1.0e3), _V,
         "Thermal characteristic time ρc/K: one dimensionless time unit in seconds.",
         users=(_L, _E), group=Group.SCALE, read_only=True,
     )
     length_scale: float = _param(
-        "L_i", 0.02, "m", Interval(0.0, 1.0e3, low_open=True), _V,
+        "L_i", 0.02, "m", Interval(1.0e-6, 1.0e3), _V,
         "Initial LCE rope length: one dimensionless length unit in metres.",
         users=(_E,), group=Group.SCALE, read_only=True,
     )
     ball_mass: float = _param(
-        "m", 0.01, "kg", Interval(0.0, 1.0e3, low_open=True), _E,
+        "m", 0.01, "kg", Interval(1.0e-9, 1.0e3), _E,
         "Mass of one ball: the mass unit, in kilograms.",
         users=(_V,), group=Group.SCALE, read_only=True,
     )
     ambient_temperature: float = _param(
-        "T_e", 293.15, "K", Interval(0.0, 1.0e4, low_open=True), _L,
+        "T_e", 293.15, "K", Interval(1.0, 1.0e4), _L,
         "Ambient temperature: the temperature unit, in kelvin.",
         users=(_E,), group=Group.SCALE, read_only=True,
     )
