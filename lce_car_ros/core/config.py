@@ -72,15 +72,20 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 def _parse(text: str, source: str) -> Any:
     try:
         loader = _StrictLoader(text)  # the reader already refuses control characters
-    except yaml.YAMLError as exc:
-        raise ConfigError(source, f"malformed YAML: {_one_line(exc)}") from None
+    except yaml.reader.ReaderError as exc:
+        raise ConfigError(
+            source,
+            f"malformed YAML: control character U+{exc.character:04X} is not allowed",
+            text.count("\n", 0, exc.position) + 1,
+        ) from None
     loader.name = source
     try:
         return loader.get_single_data()
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark
-        line = mark.line + 1 if mark is not None else None
-        raise ConfigError(source, f"malformed YAML: {exc.problem or _one_line(exc)}", line) from None
+        raise ConfigError(
+            source, f"malformed YAML: {exc.problem or _one_line(exc)}", mark.line + 1 if mark is not None else None
+        ) from None
     except yaml.YAMLError as exc:
         raise ConfigError(source, f"malformed YAML: {_one_line(exc)}") from None
     finally:

@@ -92,6 +92,38 @@ def damping_coefficient(displacement: FloatArray, packed: FloatArray) -> float:
 
 
 @njit(cache=True)
+def phased_gravity_torque(
+    theta: float, displacement: FloatArray, phases: FloatArray, half_zone: float, gravity: float
+) -> float:
+    """:func:`gravity_torque` with φ_i (``phases``, from :func:`tube_phase`) and θ0/2 precomputed.
+
+    The same operations in the same order, so the same result to the last bit.
+    """
+    total = 0.0
+    for i in range(displacement.shape[0]):
+        total += math.cos(half_zone - theta - phases[i]) * displacement[i]
+    return float(gravity * total)
+
+
+@njit(cache=True)
+def sliding_rates(
+    omega: float, direction: float, drive: float, damp: float, inertia: float, stiction: float
+) -> tuple[float, float, float, float]:
+    """d/dt of (ω, W_drive, W_damping, W_rolling) from the driving torque and damping coefficient.
+
+    ``direction`` is sgn(ω) of the current sliding phase (±1); eq. (17):
+    dω/dt = M_F / (3 M R²) − 2 g δ / (3 R²) · sgn(ω); ``inertia`` = 3 M R²,
+    ``stiction`` = 2 g δ M.
+    """
+    return (
+        (drive - damp * omega - stiction * direction) / inertia,
+        drive * omega,
+        damp * omega * omega,
+        stiction * direction * omega,
+    )
+
+
+@njit(cache=True)
 def wheel_rates(
     theta: float, omega: float, direction: float, displacement: FloatArray, packed: FloatArray, out: FloatArray
 ) -> None:
@@ -103,12 +135,10 @@ def wheel_rates(
     """
     drive = gravity_torque(theta, displacement, packed)
     damp = damping_coefficient(displacement, packed)
-    inertia = packed[P_INERTIA]
     out[0] = omega
-    out[1] = (drive - damp * omega - packed[P_STICTION] * direction) / inertia
-    out[2] = drive * omega
-    out[3] = damp * omega * omega
-    out[4] = packed[P_STICTION] * direction * omega
+    out[1], out[2], out[3], out[4] = sliding_rates(
+        omega, direction, drive, damp, packed[P_INERTIA], packed[P_STICTION]
+    )
 
 
 def kinetic_energy(omega: FloatArray | float, parameters: Parameters) -> FloatArray | float:

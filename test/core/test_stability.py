@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 
 from lce_car_ros.core.errors import SolverError
+from lce_car_ros.core.model import pack
 from lce_car_ros.core.schema import Parameters
-from lce_car_ros.core.stability import STABLE_STEP_PRODUCT, check_step, stiffness
 from lce_car_ros.core.solvers import RunSettings, solve
+from lce_car_ros.core.solvers.rk4 import rk4_kernel
+from lce_car_ros.core.stability import STABLE_STEP_PRODUCT, check_step, stiffness
 
 
 def test_base_case_is_far_from_the_limit():
@@ -17,7 +19,7 @@ def test_base_case_is_far_from_the_limit():
 def test_a_stiff_case_is_refused_and_a_smaller_step_runs():
     p = Parameters().replace(damping=10.0, ball_offset=100.0, wheel_radius=0.5)
     bound = stiffness(p)
-    assert 1e-3 > bound.largest_step
+    assert bound.largest_step < 1e-3
     with pytest.raises(SolverError, match="unstable"):
         check_step(p, 1e-3)
     dt = bound.largest_step / 2
@@ -37,5 +39,8 @@ def test_the_bound_is_where_rk4_really_goes_unstable():
                               sample_dt=STABLE_STEP_PRODUCT / lam), "rk4")
     assert abs(ok.omega[-1]) < 1e-6
     bad_dt = 2.9 / lam
-    bad = solve(p, RunSettings(t_end=400 * bad_dt, dt=bad_dt, sample_dt=bad_dt), "rk4")
-    assert not np.all(np.abs(bad.omega[-10:]) < 1.0)
+    with pytest.raises(SolverError, match="unstable"):
+        solve(p, RunSettings(t_end=400 * bad_dt, dt=bad_dt, sample_dt=bad_dt), "rk4")
+    # the kernel itself, unguarded, shows why: ω grows without bound
+    samples, _, _, _ = rk4_kernel(pack(p), p.initial_angle, 1.0, np.zeros(p.tube_count), bad_dt, 400, 1)
+    assert abs(samples[-1, 2]) > 1e3

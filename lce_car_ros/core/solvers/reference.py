@@ -20,8 +20,8 @@ import time
 from typing import Any
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
+from lce_car_ros.core.errors import SolverError
 from lce_car_ros.core.model import (
     TWO_PI,
     FloatArray,
@@ -31,7 +31,6 @@ from lce_car_ros.core.model import (
     pack,
     wheel_rates,
 )
-from lce_car_ros.core.errors import SolverError
 from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.solvers.base import EventKind, RunSettings, Trajectory, register
 
@@ -180,6 +179,8 @@ class _Run:
             fn.direction = sense
         t_eval = self.sample_times[self.next_sample :]
         y0 = np.concatenate(([self.theta, self.omega], self.work))
+        from scipy.integrate import solve_ivp  # noqa: PLC0415 (lazy: scipy costs ~0.3 s of CLI start-up)
+
         sol = solve_ivp(
             rhs,
             (t_start, self.t_end),
