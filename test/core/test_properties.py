@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from lce_car_ros.core.config import parse_parameter_text
 from lce_car_ros.core.errors import ConfigError, ParameterError, SolverError
-from lce_car_ros.core.schema import SCHEMA, Kind, ParameterSpec, Parameters
+from lce_car_ros.core.schema import SCHEMA, Kind, Parameters, ParameterSpec
 from lce_car_ros.core.solvers import RunSettings, solve
 from lce_car_ros.core.stability import stiffness
 
