@@ -42,3 +42,7 @@ class ConfigError(LceCarError):
 
 class SolverError(LceCarError):
     """A solver was asked for something it cannot do (unknown method, bad step)."""
+
+
+class BagError(LceCarError):
+    """A bag cannot be written, read or repaired (missing, foreign, truncated, corrupt, exists)."""

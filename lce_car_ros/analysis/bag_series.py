@@ -1,0 +1,306 @@
+"""A recorded twin run (a bag) as time series, a core :class:`Trajectory` and a :class:`Summary`.
+
+ROS-free: messages are decoded from the bag's own ``ros2msg`` schemas (mcap_ros2), and the
+twin's ``Float64MultiArray`` arrays by a direct CDR read. The run is rebuilt from what the
+recording holds:
+
+* the parameters: the start record (revision 1) of each owner on
+  ``/lce_car/parameter_changes``; every later record is a change ``(j, {name: value})``
+  applying from exchange j (``new_parameters`` ``lce_car.exchange`` / ``lce_car.revision``);
+* the trajectory: ``/lce_car/wheel_step`` and ``/lce_car/torque_law`` fed, exchange by
+  exchange and with the parameters in force, to the core's
+  :class:`~lce_car_ros.core.coupling.TrajectoryBuilder` (the same decoder the twin's monitor
+  uses), so zone entries and exits come at their exact times;
+* Fig. 3's quantities: ``/lce_car/torques``, ``/lce_car/rope_length``, ``/lce_car/rope_tension``,
+  ``/lce_car/ball_displacement``, ``/joint_states``.
+
+Series are dimensionless (the paper's units; see docs/recording.md for the columns).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lce_car_ros.bag.cdr import float64_array
+from lce_car_ros.bag.reader import Bag, read_bag
+from lce_car_ros.bag.repair import REPAIR_KEY
+from lce_car_ros.core.coupling import DEFAULT_SUBSTEP, Codec, TorqueLaw, TrajectoryBuilder, WheelStep
+from lce_car_ros.core.errors import BagError, ParameterError
+from lce_car_ros.core.metrics import Summary, summarize
+from lce_car_ros.core.schema import Parameters
+from lce_car_ros.core.solvers.base import Trajectory
+
+# The twin's topic names this module reads (lce_car_ros.nodes.topics; a ROS test checks them).
+WHEEL_STEP = "/lce_car/wheel_step"
+TORQUE_LAW = "/lce_car/torque_law"
+PARAMETER_CHANGES = "/lce_car/parameter_changes"
+TORQUES = "/lce_car/torques"
+ROPE_LENGTH = "/lce_car/rope_length"
+ROPE_TENSION = "/lce_car/rope_tension"
+DISPLACEMENT = "/lce_car/ball_displacement"
+REQUIRED = {
+    WHEEL_STEP: "std_msgs/msg/Float64MultiArray",
+    TORQUE_LAW: "std_msgs/msg/Float64MultiArray",
+    PARAMETER_CHANGES: "rcl_interfaces/msg/ParameterEvent",
+}
+OPTIONAL_ARRAYS = (TORQUES, ROPE_LENGTH, ROPE_TENSION, DISPLACEMENT)
+OWNERS = ("/light_source", "/lce_engine", "/vehicle_odometry")
+EXCHANGE_KEY = "lce_car.exchange"
+REVISION_KEY = "lce_car.revision"
+RUN_KEY = "lce_car_ros.run"
+
+Change = tuple[int, dict[str, float | int]]
+
+
+@dataclass(frozen=True)
+class Coverage:
+    """How much of the run the bag holds."""
+
+    exchanges: int  # whole exchanges rebuilt (wheel step and torque law both present)
+    t_end: float  # τ, sim time of the last rebuilt wheel state
+    planned_t_end: float | None  # τ, the duration the run was started with, if recorded
+    repaired: dict[str, Any] | None  # the repair record, if the bag came from `lce-car bag repair`
+    messages: int
+
+    @property
+    def fraction(self) -> float | None:
+        if self.planned_t_end is None or self.planned_t_end <= 0:
+            return None
+        return min(1.0, self.t_end / self.planned_t_end)
+
+    @property
+    def complete(self) -> bool:
+        frac = self.fraction
+        return self.repaired is None and (frac is None or frac >= 1.0 - 1e-9)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "exchanges": self.exchanges, "t_end": self.t_end, "planned_t_end": self.planned_t_end,
+            "fraction": self.fraction, "complete": self.complete, "messages": self.messages,
+            "repaired": self.repaired,
+        }
+
+
+@dataclass(frozen=True)
+class RecordedRun:
+    """A twin run rebuilt from its bag."""
+
+    path: Path
+    parameters: Parameters  # in force at exchange 0
+    changes: tuple[Change, ...]  # (j, values) for every change after the start
+    exchange_dt: float  # Δ in τ
+    substep: float  # odometry RK4 substep in τ (recorded run info, else the default)
+    run_info: dict[str, Any]
+    trajectory: Trajectory
+    coverage: Coverage
+    series: dict[str, np.ndarray] = field(repr=False)
+    gaps: tuple[str, ...] = ()  # lockstep messages missing before later ones (lost messages)
+
+    def summary(self) -> Summary:
+        return summarize(self.trajectory)
+
+
+def _arrays(bag: Bag, topic: str) -> list[np.ndarray]:
+    msgs = bag.by_topic(topic)
+    out: list[np.ndarray] = []
+    decode = None
+    for m in msgs:
+        arr = float64_array(m.data)
+        if arr is None:
+            decode = decode or bag.decoder()
+            arr = np.asarray(decode(m).data, dtype=np.float64)
+        out.append(arr)
+    return out
+
+
+def _parameter_value(value: Any) -> object:
+    kind = int(value.type)
+    if kind == 1:
+        return bool(value.bool_value)
+    if kind == 2:
+        return int(value.integer_value)
+    if kind == 3:
+        return float(value.double_value)
+    if kind == 4:
+        return str(value.string_value)
+    return None
+
+
+def parameter_records(bag: Bag) -> list[tuple[str, int, int, dict[str, object]]]:
+    """(owner, revision, exchange, values) of every change record in the bag, in file order."""
+    decode = bag.decoder()
+    out = []
+    for m in bag.by_topic(PARAMETER_CHANGES):
+        msg = decode(m)
+        meta = {p.name: _parameter_value(p.value) for p in msg.new_parameters}
+        revision, exchange = meta.get(REVISION_KEY), meta.get(EXCHANGE_KEY)
+        if msg.node not in OWNERS or not isinstance(revision, int) or not isinstance(exchange, int):
+            continue
+        values = {p.name: _parameter_value(p.value) for p in msg.changed_parameters}
+        out.append((str(msg.node), revision, exchange, values))
+    return out
+
+
+def rebuild_parameters(
+    records: Sequence[tuple[str, int, int, Mapping[str, object]]], where: str
+) -> tuple[Parameters, tuple[Change, ...]]:
+    """The start parameters and the later changes from the change records."""
+    start: dict[str, object] = {}
+    owners_started = set()
+    later: dict[int, dict[str, float | int]] = {}
+    seen: set[tuple[str, int]] = set()
+    for owner, revision, exchange, values in records:
+        if (owner, revision) in seen:
+            continue  # a transient-local record delivered twice
+        seen.add((owner, revision))
+        numbers: dict[str, float | int] = {
+            k: v for k, v in values.items() if isinstance(v, (int, float)) and not isinstance(v, bool)
+        }
+        if revision == 1:
+            start.update(numbers)
+            owners_started.add(owner)
+        else:
+            later.setdefault(exchange, {}).update(numbers)
+    missing = [o for o in OWNERS if o not in owners_started]
+    if missing:
+        raise BagError(f"{where}: no start parameter record of {', '.join(missing)} on {PARAMETER_CHANGES}; "
+                       "allowed: a bag recorded from the twin from its start")
+    try:
+        parameters = Parameters.from_mapping(start)
+    except ParameterError as exc:
+        raise BagError(f"{where}: recorded start parameters are invalid: {exc}") from None
+    return parameters, tuple(sorted(later.items()))
+
+
+def _check_twin(bag: Bag) -> None:
+    where = str(bag.location.directory)
+    topics = bag.topics
+    absent = [name for name in REQUIRED if name not in topics]
+    if absent:
+        raise BagError(f"{where}: not a recording of the twin (no {', '.join(absent)}); "
+                       "allowed: a bag written by the lce_car_ros recorder")
+    for name, type_name in REQUIRED.items():
+        if topics[name].type != type_name:
+            raise BagError(f"{where}: topic {name} has type {topics[name].type}; allowed: {type_name}")
+    if not bag.by_topic(WHEEL_STEP):
+        raise BagError(f"{where}: no {WHEEL_STEP} message; nothing to analyse")
+
+
+def load_run(path: str | Path) -> RecordedRun:
+    """Read the bag at ``path`` and rebuild the twin run it recorded."""
+    bag = read_bag(path)
+    _check_twin(bag)
+    where = str(bag.location.directory)
+    parameters, changes = rebuild_parameters(parameter_records(bag), where)
+    custom = bag.custom_data
+    run_info: dict[str, Any] = _json(custom.get(RUN_KEY)) or {}
+    repaired = _json(custom.get(REPAIR_KEY))
+
+    steps = {int(a[0]): a for a in _arrays(bag, WHEEL_STEP)}
+    laws = {int(a[0]): a for a in _arrays(bag, TORQUE_LAW)}
+    if 0 not in steps:
+        raise BagError(f"{where}: the first wheel step (k = 0) is missing; allowed: a bag recorded from the start")
+    codec = Codec.of(parameters)
+    # Δ as configured (run info) when recorded; Δ [s] / τ on the wire is not always exact.
+    wire_dt = float(codec.from_seconds(float(steps[0][5])))
+    recorded_dt = run_info.get("exchange_dt")
+    exchange_dt = float(recorded_dt) if isinstance(recorded_dt, (int, float)) and \
+        abs(recorded_dt - wire_dt) <= 1e-9 * abs(wire_dt) else float(f"{wire_dt:.12g}")
+    substep = float(run_info.get("substep", DEFAULT_SUBSTEP))
+
+    builder = TrajectoryBuilder(parameters)
+    pending = dict(changes)
+    p = parameters
+    k = 0
+    while k in steps and k in laws:
+        if k in pending:
+            p = p.replace(**pending[k])
+            builder.parameters = p
+        builder.add_step(WheelStep(tuple(float(v) for v in steps[k])))
+        builder.add_law(TorqueLaw(tuple(float(v) for v in laws[k])))
+        k += 1
+    gaps = tuple(
+        f"{name} k = {missing}"
+        for name, have in ((WHEEL_STEP, steps), (TORQUE_LAW, laws))
+        for missing in [min(set(range(max(have) + 1)) - set(have), default=None)]
+        if missing is not None
+    )
+    if not builder.rows:
+        raise BagError(f"{where}: no whole exchange (wheel step with its torque law) in the bag")
+    trajectory = builder.trajectory()
+    exchanges = len(builder.rows)
+    planned = run_info.get("duration")
+    coverage = Coverage(
+        exchanges=exchanges,
+        t_end=float(trajectory.samples[-1, 0]),
+        planned_t_end=float(planned) if isinstance(planned, (int, float)) else None,
+        repaired=repaired if isinstance(repaired, dict) else None,
+        messages=len(bag.messages),
+    )
+    series = _series(bag, trajectory, parameters, changes, exchanges)
+    return RecordedRun(Path(where), parameters, changes, exchange_dt, substep, run_info, trajectory, coverage, series,
+                       gaps)
+
+
+def _json(text: str | None) -> Any:
+    if text is None:
+        return None
+    try:
+        return json.loads(text)
+    except ValueError:
+        return None
+
+
+def _series(
+    bag: Bag, trajectory: Trajectory, start: Parameters, changes: Sequence[Change], exchanges: int
+) -> dict[str, np.ndarray]:
+    """Columns keyed by name, one row per rebuilt exchange k (dimensionless)."""
+    s = trajectory.samples[:exchanges]
+    n = start.tube_count
+    out: dict[str, np.ndarray] = {
+        "t": s[:, 0], "theta": s[:, 1], "omega": s[:, 2],
+        "work_drive": s[:, 3], "work_damping": s[:, 4], "work_rolling": s[:, 5],
+    }
+    params_at = _parameters_by_exchange(start, changes, exchanges)
+    out["speed"] = s[:, 2] * np.array([p.wheel_radius for p in params_at])
+    for i in range(n):
+        out[f"temperature_{i}"] = s[:, 6 + i]
+    wanted = {TORQUES: ("drive_torque", "damping_torque", "total_torque"),
+              DISPLACEMENT: tuple(f"displacement_{i}" for i in range(n)),
+              ROPE_LENGTH: tuple(f"rope_length_{i}" for i in range(n)),
+              ROPE_TENSION: tuple(f"tension_{i}" for i in range(n))}
+    for topic, names in wanted.items():
+        columns = np.full((exchanges, len(names)), math.nan)
+        for arr in _arrays(bag, topic) if topic in bag.topics else []:
+            k = int(arr[0])
+            if 0 <= k < exchanges and arr.shape[0] >= 2 + len(names):
+                codec = Codec.of(params_at[k])
+                values = arr[2: 2 + len(names)]
+                if topic == TORQUES:
+                    columns[k] = [codec.from_newton_metres(v) for v in values]
+                elif topic == ROPE_TENSION:
+                    columns[k] = [v / codec.force_n for v in values]
+                else:
+                    columns[k] = [v / codec.length_m for v in values]
+        for j, name in enumerate(names):
+            out[name] = columns[:, j]
+    return out
+
+
+def _parameters_by_exchange(start: Parameters, changes: Sequence[Change], exchanges: int) -> list[Parameters]:
+    pending = dict(changes)
+    p = start
+    out = []
+    for k in range(exchanges):
+        if k in pending:
+            p = p.replace(**pending[k])
+        out.append(p)
+    return out
+

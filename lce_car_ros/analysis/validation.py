@@ -1,0 +1,232 @@
+"""Validating a recorded run against the core: the comparison logic, ROS-free.
+
+Three groups of checks, each with a stated tolerance (:class:`Tolerances`):
+
+1. **replica**: the bag against the same coupling scheme run in-process
+   (:class:`~lce_car_ros.core.coupling.CoupledRun`, with the recorded parameters and every
+   recorded change at its exchange): every sample (t, θ, ω, works, T_i) and the count of zone
+   events, over everything the bag holds. The DDS twin equals it bit for bit, so any lost,
+   reordered or corrupted message shows here. Tolerance 1e-12 (absolute).
+2. **pointwise**: the bag against the reference trajectory over the first stretch
+   (``stretch`` τ, default 20): max |Δθ| [rad], |Δω| [1/τ] and |ΔT_i| [T_e] at the common
+   sample times. Tolerance 1e-4 each (the twin's coupling error at Δ = 0.05 is ≤ 3e-6 on
+   the paper's cases).
+3. **invariants**: over the whole recorded run [0, T]: the same pattern, and relative
+   differences of v̄ ≤ 0.5 %, A ≤ 1 %, period ≤ 0.5 %, net work per cycle ≤ 1 % (issue 3's
+   accuracy goals); a quantity that exists on one side only is a mismatch.
+
+The reference is the core's ``reference`` solver run with the recorded parameters to the
+bag's last sample time, or a reference file (:mod:`lce_car_ros.analysis.references`), whose
+invariants are recomputed over the same [0, T] (T on its 1 τ grid; the bag is cut there
+too). When the run had parameter changes, the reference solver (one parameter set) cannot
+follow them: then the in-process coupled run is the reference, and the report says so.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from lce_car_ros.analysis.bag_series import RecordedRun
+from lce_car_ros.analysis.references import Reference
+from lce_car_ros.core.coupling import CoupledRun
+from lce_car_ros.core.metrics import Summary, summarize
+from lce_car_ros.core.schema import Group, Parameters
+from lce_car_ros.core.solvers import RunSettings, get_solver
+from lce_car_ros.core.solvers.base import COL_TEMPERATURE, EV_KIND, EventKind, Trajectory
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    replica_abs: float = 1e-12
+    stretch: float = 20.0  # τ
+    theta_abs: float = 1e-4  # rad
+    omega_abs: float = 1e-4  # 1/τ
+    temperature_abs: float = 1e-4  # T_e
+    mean_speed_rel: float = 0.005
+    amplitude_rel: float = 0.01
+    period_rel: float = 0.005
+    net_work_rel: float = 0.01
+
+
+@dataclass(frozen=True)
+class Check:
+    group: str
+    name: str
+    passed: bool
+    value: float | str | None
+    tolerance: float | str | None
+    detail: str = ""
+
+
+@dataclass
+class ValidationReport:
+    bag: str
+    reference: str
+    coverage: dict[str, object]
+    checks: list[Check] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    bag_summary: dict[str, object] = field(default_factory=dict)
+    reference_summary: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return bool(self.checks) and all(c.passed for c in self.checks)
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "bag": self.bag, "reference": self.reference, "passed": self.passed, "coverage": self.coverage,
+            "checks": [asdict(c) for c in self.checks], "notes": self.notes,
+            "bag_summary": self.bag_summary, "reference_summary": self.reference_summary,
+        }
+
+
+def _rel(a: float, b: float) -> float:
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return 0.0 if (not math.isfinite(a) and not math.isfinite(b)) else math.inf
+    return abs(a - b) / abs(b) if b != 0.0 else abs(a - b)
+
+
+def _cut(trajectory: Trajectory, t_end: float) -> Trajectory:
+    samples = trajectory.samples[trajectory.samples[:, 0] <= t_end + 1e-9]
+    events = trajectory.events[trajectory.events[:, 0] <= float(samples[-1, 0]) + 1e-12]
+    return Trajectory(trajectory.parameters, trajectory.method, samples, events,
+                      moving_at_end=bool(samples[-1, 2] != 0.0), steps=samples.shape[0])
+
+
+def _zone_events(trajectory: Trajectory) -> int:
+    kinds = trajectory.events[:, EV_KIND]
+    return int(np.count_nonzero((kinds == EventKind.ENTER) | (kinds == EventKind.EXIT)))
+
+
+def replica_checks(run: RecordedRun, tol: Tolerances) -> tuple[list[Check], Trajectory]:
+    exchanges = run.coverage.exchanges - 1
+    coupled = CoupledRun(run.parameters, exchange_dt=run.exchange_dt, substep=run.substep,
+                         changes=[(j, v) for j, v in run.changes]).run(max(exchanges, 0))
+    ours, theirs = run.trajectory.samples, coupled.samples[: run.trajectory.samples.shape[0]]
+    checks = []
+    if ours.shape != theirs.shape:
+        checks.append(Check("replica", "samples", False, f"{ours.shape} vs {theirs.shape}", "equal shapes"))
+    else:
+        diff = float(np.max(np.abs(ours - theirs))) if ours.size else 0.0
+        checks.append(Check("replica", "max |Δsample|", diff <= tol.replica_abs, diff, tol.replica_abs,
+                            f"{ours.shape[0]} exchanges against the in-process coupled run"))
+    n_ours, n_theirs = _zone_events(run.trajectory), _zone_events(_cut(coupled, float(ours[-1, 0])))
+    checks.append(Check("replica", "zone events", n_ours == n_theirs, float(n_ours), float(n_theirs)))
+    return checks, coupled
+
+
+def pointwise_checks(bag: Trajectory, reference: np.ndarray, tol: Tolerances) -> list[Check]:
+    """Compare ``bag`` samples with ``reference`` sample rows at the common times t ≤ stretch."""
+    ref = reference[reference[:, 0] <= tol.stretch + 1e-9]
+    ours = bag.samples[bag.samples[:, 0] <= tol.stretch + 1e-9]
+    index = {round(t / 1e-9): i for i, t in enumerate(ours[:, 0])}
+    pairs = [(index[round(t / 1e-9)], j) for j, t in enumerate(ref[:, 0]) if round(t / 1e-9) in index]
+    if len(pairs) < 2:
+        return [Check("pointwise", "common sample times", False, float(len(pairs)), ">= 2",
+                      "the bag and the reference share no sample times in the first stretch")]
+    a = ours[[i for i, _ in pairs]]
+    b = ref[[j for _, j in pairs]]
+    span = float(a[-1, 0])
+    return [
+        Check("pointwise", "max |Δθ| [rad]", *_within(a[:, 1], b[:, 1], tol.theta_abs),
+              f"{len(pairs)} times to t = {span:g}"),
+        Check("pointwise", "max |Δω| [1/τ]", *_within(a[:, 2], b[:, 2], tol.omega_abs)),
+        Check("pointwise", "max |ΔT| [T_e]", *_within(a[:, COL_TEMPERATURE:], b[:, COL_TEMPERATURE:],
+                                                    tol.temperature_abs)),
+    ]
+
+
+def _within(a: np.ndarray, b: np.ndarray, limit: float) -> tuple[bool, float, float]:
+    if a.shape != b.shape:
+        return False, math.inf, limit
+    diff = float(np.max(np.abs(a - b))) if a.size else 0.0
+    return bool(diff <= limit), diff, limit
+
+
+def invariant_checks(ours: Summary, theirs: Summary, tol: Tolerances) -> list[Check]:
+    checks = [Check("invariants", "pattern", ours.pattern is theirs.pattern, ours.pattern.value, theirs.pattern.value)]
+    for name, limit in (("mean_speed", tol.mean_speed_rel), ("amplitude", tol.amplitude_rel),
+                        ("period", tol.period_rel), ("net_work", tol.net_work_rel)):
+        a, b = float(getattr(ours, name)), float(getattr(theirs, name))
+        rel = _rel(a, b)
+        checks.append(Check("invariants", f"{name} (relative)", rel <= limit, rel, limit,
+                            f"bag {a:.9g}, reference {b:.9g}"))
+    return checks
+
+
+def parameter_check(recorded: Parameters, reference: Parameters) -> Check:
+    """Model and initial parameters must agree exactly (scales only change SI units)."""
+    differ = [n for n, s in Parameters.SPECS.items()
+              if s.group is not Group.SCALE and getattr(recorded, n) != getattr(reference, n)]
+    detail = ", ".join(f"{n}: bag {getattr(recorded, n)!r} vs reference {getattr(reference, n)!r}" for n in differ)
+    return Check("parameters", "model parameters", not differ, "equal" if not differ else f"{len(differ)} differ",
+                 "equal", detail)
+
+
+def validate(run: RecordedRun, reference: Reference | None = None, tol: Tolerances | None = None) -> ValidationReport:
+    """All checks of ``run`` against ``reference`` (None: computed by the core)."""
+    tol = tol or Tolerances()
+    t_end = float(run.trajectory.samples[-1, 0])
+    report = ValidationReport(str(run.path), "", run.coverage.as_dict())
+    cov = run.coverage
+    if not cov.complete:
+        frac = cov.fraction
+        how = f"{100 * frac:.1f} % of the planned {cov.planned_t_end:g} τ" if frac is not None else "an unknown share"
+        report.notes.append(f"incomplete bag: validated over what it holds, t ≤ {cov.t_end:g} τ "
+                            f"({cov.exchanges} exchanges, {how})" + ("; repaired" if cov.repaired else ""))
+    report.checks.append(Check("replica", "no lost exchanges", not run.gaps, ", ".join(run.gaps) or "none",
+                               "none", "first missing message of each lockstep topic" if run.gaps else ""))
+    replica, coupled = replica_checks(run, tol)
+    report.checks += replica
+    ours = run.trajectory
+    if reference is not None:
+        report.reference = reference.source
+        report.checks.append(parameter_check(run.parameters, reference.parameters))
+        if run.changes:
+            report.notes.append(f"the run has {len(run.changes)} parameter change(s); a reference file holds one "
+                                "parameter set")
+        report.checks += pointwise_checks(ours, reference.stretch, tol)
+        ref_traj = reference.truncated(t_end)
+        common = float(ref_traj.samples[-1, 0])
+        if t_end > reference.t_end + 1e-9:
+            report.notes.append(f"the reference file ends at {reference.t_end:g} τ; invariants over [0, {common:g}]")
+        ours = _cut(ours, common)
+    elif run.changes:
+        report.reference = "in-process coupled run (the run has parameter changes; the reference solver holds one set)"
+        report.notes.append(report.reference)
+        ref_traj = _cut(coupled, t_end)
+        report.checks += pointwise_checks(ours, ref_traj.samples, tol)
+    else:
+        report.reference = "core reference solver (rtol 1e-12), recorded parameters"
+        ref_traj = get_solver("reference").solve(run.parameters, RunSettings(t_end=t_end, sample_dt=run.exchange_dt))
+        report.checks += pointwise_checks(ours, ref_traj.samples, tol)
+    ours_summary, ref_summary = summarize(ours), summarize(ref_traj)
+    report.bag_summary = _clean(ours_summary.as_dict())
+    report.reference_summary = _clean(ref_summary.as_dict())
+    report.checks += invariant_checks(ours_summary, ref_summary, tol)
+    return report
+
+
+def _clean(d: dict[str, Any]) -> dict[str, object]:
+    return dict(d)
+
+
+def format_report(report: ValidationReport) -> str:
+    lines = [f"bag        {report.bag}", f"reference  {report.reference}"]
+    cov = report.coverage
+    lines.append(f"recorded   {cov['exchanges']} exchanges, t ≤ {cov['t_end']:g} τ"
+                 + (f" of {cov['planned_t_end']:g} τ planned" if cov.get("planned_t_end") is not None else "")
+                 + ("" if cov.get("complete") else "  (INCOMPLETE)"))
+    lines += [f"note       {n}" for n in report.notes]
+    for c in report.checks:
+        value = f"{c.value:.3e}" if isinstance(c.value, float) else str(c.value)
+        limit = f"{c.tolerance:.1e}" if isinstance(c.tolerance, float) else str(c.tolerance)
+        mark = "ok  " if c.passed else "FAIL"
+        detail = f"  {c.detail}" if c.detail else ""
+        lines.append(f"{mark}  {c.group:<10} {c.name:<24} {value:>14}  (allowed {limit}){detail}")
+    lines.append("result     " + ("MATCH" if report.passed else "MISMATCH"))
+    return "\n".join(lines)

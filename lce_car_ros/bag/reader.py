@@ -1,0 +1,322 @@
+"""Reading a rosbag2 MCAP bag record by record, verifying CRCs, ROS-free.
+
+:func:`scan` walks the MCAP file from the start: the magic, then one record at a time
+(opcode, length, body), each chunk decompressed and checked against its CRC before any of
+its messages is taken. It stops at the footer (a complete file) or at the first record that
+is truncated or corrupt, and says which (:class:`ScanResult`). :func:`read_bag` is the strict
+form for analysis: any damage, a missing path or a directory that is not a bag raises
+:class:`~lce_car_ros.core.errors.BagError` with one line. Messages decode with
+``mcap_ros2``'s CDR decoder from the ``ros2msg`` schema stored in the bag.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import (
+    Channel,
+    Chunk,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    Schema,
+)
+from mcap.stream_reader import breakup_chunk
+
+from lce_car_ros.bag.qos import Qos, load_profiles
+from lce_car_ros.bag.writer import MAGIC, METADATA_FILE, START_RECORD
+from lce_car_ros.core.errors import BagError
+
+REPAIR_HINT = "run `lce-car bag repair DIR --out NEWDIR` to recover what it holds"
+
+
+@dataclass(frozen=True)
+class RawMessage:
+    """One recorded message: topic, type, log time [ns], CDR bytes."""
+
+    topic: str
+    type: str
+    log_time: int
+    publish_time: int
+    data: bytes
+    sequence: int = 0
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    name: str
+    type: str
+    serialization_format: str
+    offered_qos: tuple[Qos, ...]
+    type_hash: str
+    schema_text: str
+    schema_encoding: str
+
+
+@dataclass
+class ScanResult:
+    """What a walk over an MCAP file found."""
+
+    path: Path
+    file_size: int
+    profile: str = ""
+    topics: dict[int, TopicInfo] = field(default_factory=dict)  # by channel id
+    messages: list[RawMessage] = field(default_factory=list)
+    metadata_records: dict[str, dict[str, str]] = field(default_factory=dict)
+    good_bytes: int = 0  # offset just past the last whole, valid record
+    complete: bool = False  # reached the footer and closing magic
+    problem: str | None = None  # why the walk stopped early (None if complete)
+
+    def topic_counts(self) -> dict[str, int]:
+        counts = {t.name: 0 for t in self.topics.values()}
+        for m in self.messages:
+            counts[m.topic] += 1
+        return counts
+
+
+def _parse_body(opcode: int, body: bytes) -> object:
+    stream = ReadDataStream(io.BytesIO(body))
+    readers: dict[int, Callable[[], object]] = {
+        Opcode.HEADER: lambda: Header.read(stream),
+        Opcode.SCHEMA: lambda: Schema.read(stream),
+        Opcode.CHANNEL: lambda: Channel.read(stream),
+        Opcode.MESSAGE: lambda: Message.read(stream, len(body)),
+        Opcode.CHUNK: lambda: Chunk.read(stream),
+        Opcode.METADATA: lambda: Metadata.read(stream),
+        Opcode.DATA_END: lambda: DataEnd.read(stream),
+        Opcode.FOOTER: lambda: Footer.read(stream),
+    }
+    reader = readers.get(opcode)
+    return reader() if reader is not None else None  # indexes, statistics...: not needed to read
+
+
+def scan(path: str | Path) -> ScanResult:  # noqa: PLR0911 - one return per way a walk can stop
+    """Walk the MCAP file at ``path``; never raises for damage, reports it in ``problem``."""
+    mcap_path = Path(path)
+    try:
+        size = mcap_path.stat().st_size
+        fh = open(mcap_path, "rb")  # noqa: SIM115 - closed below
+    except OSError as exc:
+        raise BagError(f"{mcap_path}: cannot read: {exc.strerror or exc}") from None
+    result = ScanResult(path=mcap_path, file_size=size)
+    schemas: dict[int, Schema] = {}
+    with fh:
+        magic = fh.read(len(MAGIC))
+        if magic != MAGIC:
+            truncated = len(magic) < len(MAGIC) and MAGIC.startswith(magic)
+            result.problem = "truncated inside the MCAP magic" if truncated else "not an MCAP file (bad magic)"
+            return result
+        offset = len(MAGIC)
+        result.good_bytes = offset
+        seen_header = False
+        while True:
+            head = fh.read(9)
+            if len(head) < 9:
+                result.problem = f"truncated at byte {offset} of {size} (no footer)"
+                return result
+            opcode, length = struct.unpack("<BQ", head)
+            if length > size - offset - 9:
+                result.problem = f"truncated record (opcode 0x{opcode:02x}) at byte {offset} of {size}"
+                return result
+            body = fh.read(length)
+            try:
+                record = _parse_body(opcode, body)
+                inner = breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else [record]
+            except Exception as exc:
+                what = type(exc).__name__
+                detail = "chunk CRC mismatch" if what == "CRCValidationError" else f"corrupt record ({what}: {exc})"
+                result.problem = f"{detail} at byte {offset} of {size}"
+                return result
+            if not seen_header:
+                if not isinstance(record, Header):
+                    result.problem = f"corrupt: first record at byte {offset} is not an MCAP header"
+                    return result
+                seen_header = True
+                result.profile = record.profile
+            for r in inner:
+                if isinstance(r, Schema):
+                    schemas[r.id] = r
+                elif isinstance(r, Channel):
+                    schema = schemas.get(r.schema_id)
+                    if schema is None:
+                        result.problem = f"corrupt: channel {r.topic} at byte {offset} has no schema before it"
+                        return result
+                    result.topics[r.id] = _topic_info(r, schema)
+                elif isinstance(r, Message):
+                    info = result.topics.get(r.channel_id)
+                    if info is None:
+                        result.problem = f"corrupt: message on unknown channel {r.channel_id} at byte {offset}"
+                        return result
+                    result.messages.append(
+                        RawMessage(info.name, info.type, r.log_time, r.publish_time, r.data, r.sequence)
+                    )
+                elif isinstance(r, Metadata):
+                    result.metadata_records[r.name] = dict(r.metadata)
+            offset += 9 + length
+            result.good_bytes = offset
+            if isinstance(record, Footer):
+                tail = fh.read(len(MAGIC))
+                if tail != MAGIC:
+                    result.problem = f"truncated after the footer at byte {offset} of {size}"
+                    return result
+                result.complete = True
+                result.good_bytes = offset + len(MAGIC)
+                return result
+
+
+def _topic_info(channel: Channel, schema: Schema) -> TopicInfo:
+    try:
+        qos = load_profiles(channel.metadata.get("offered_qos_profiles", ""))
+    except BagError:
+        qos = ()
+    return TopicInfo(
+        name=channel.topic,
+        type=schema.name,
+        serialization_format=channel.message_encoding,
+        offered_qos=qos,
+        type_hash=channel.metadata.get("topic_type_hash", ""),
+        schema_text=schema.data.decode("utf-8", errors="replace"),
+        schema_encoding=schema.encoding,
+    )
+
+
+@dataclass(frozen=True)
+class BagLocation:
+    directory: Path
+    mcap: Path
+    metadata: dict[str, Any] | None  # rosbag2_bagfile_information, None if metadata.yaml is missing
+
+
+def locate(path: str | Path) -> BagLocation:
+    """Find the MCAP file and metadata of the bag at ``path`` (a bag directory or an .mcap file)."""
+    p = Path(path)
+    if not p.exists():
+        raise BagError(f"{p}: no such file or directory; allowed: a rosbag2 bag directory")
+    if p.is_file():
+        if p.suffix != ".mcap":
+            raise BagError(f"{p}: not a bag; allowed: a rosbag2 bag directory (metadata.yaml + .mcap) or an .mcap file")
+        return BagLocation(p.parent, p, None)
+    metadata = _read_metadata(p)
+    if metadata is not None:
+        storage = metadata.get("storage_identifier")
+        if storage != "mcap":
+            raise BagError(f"{p}: storage {storage!r}; allowed: 'mcap' bags")
+        files = metadata.get("relative_file_paths") or []
+        if not isinstance(files, list) or len(files) != 1 or not isinstance(files[0], str):
+            raise BagError(f"{p}: relative_file_paths {files!r}; allowed: exactly one .mcap file")
+        mcap = p / files[0]
+        if not mcap.is_file():
+            raise BagError(f"{p}: {files[0]} named in metadata.yaml is missing")
+        return BagLocation(p, mcap, metadata)
+    candidates = sorted(q for q in p.iterdir() if q.suffix == ".mcap" and q.is_file())
+    if not candidates:
+        raise BagError(f"{p}: not a bag (no metadata.yaml and no .mcap file); allowed: a rosbag2 bag directory")
+    if len(candidates) > 1:
+        raise BagError(f"{p}: {len(candidates)} .mcap files and no metadata.yaml; allowed: one")
+    return BagLocation(p, candidates[0], None)
+
+
+def _read_metadata(directory: Path) -> dict[str, Any] | None:
+    path = directory / METADATA_FILE
+    if not path.is_file():
+        return None
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise BagError(f"{path}: not readable rosbag2 metadata ({type(exc).__name__})") from None
+    info = document.get("rosbag2_bagfile_information") if isinstance(document, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{path}: no 'rosbag2_bagfile_information' mapping; not a rosbag2 metadata file")
+    return info
+
+
+@dataclass(frozen=True)
+class Bag:
+    """A fully readable bag: its location, topics and every message in file order."""
+
+    location: BagLocation
+    scan: ScanResult
+
+    @property
+    def topics(self) -> dict[str, TopicInfo]:
+        return {t.name: t for t in self.scan.topics.values()}
+
+    @property
+    def messages(self) -> list[RawMessage]:
+        return self.scan.messages
+
+    @property
+    def custom_data(self) -> dict[str, str]:
+        """``custom_data`` of metadata.yaml, else of the start record the writer synced at open."""
+        if self.location.metadata is not None and isinstance(self.location.metadata.get("custom_data"), dict):
+            return {str(k): str(v) for k, v in self.location.metadata["custom_data"].items()}
+        return dict(self.scan.metadata_records.get(START_RECORD, {}))
+
+    def by_topic(self, topic: str) -> list[RawMessage]:
+        return [m for m in self.messages if m.topic == topic]
+
+    def decoder(self) -> Callable[[RawMessage], Any]:
+        """A function decoding a :class:`RawMessage` into an object with the message's fields."""
+        return make_decoder(self.topics)
+
+
+def make_decoder(topics: dict[str, TopicInfo]) -> Callable[[RawMessage], Any]:
+    from mcap.records import Schema as McapSchema  # noqa: PLC0415
+    from mcap_ros2.decoder import DecoderFactory  # noqa: PLC0415
+
+    factory = DecoderFactory()
+    cache: dict[str, Callable[[bytes], Any]] = {}
+
+    def decode(message: RawMessage) -> Any:
+        fn = cache.get(message.topic)
+        if fn is None:
+            info = topics[message.topic]
+            # the factory caches decoders by schema id: give each topic its own
+            schema = McapSchema(id=len(cache) + 1, name=info.type, encoding=info.schema_encoding,
+                                data=info.schema_text.encode("utf-8"))
+            made = factory.decoder_for(info.serialization_format, schema)
+            if made is None:
+                raise BagError(f"topic {message.topic}: cannot decode {info.serialization_format!r} messages")
+            fn = cache[message.topic] = made
+        try:
+            return fn(message.data)
+        except Exception as exc:
+            raise BagError(f"topic {message.topic}: message at {message.log_time} ns does not decode ({exc})") from None
+
+    return decode
+
+
+def read_bag(path: str | Path) -> Bag:
+    """Read a whole, undamaged bag; :class:`BagError` (one line) for anything else."""
+    location = locate(path)
+    result = scan(location.mcap)
+    if not result.complete:
+        if result.good_bytes <= len(MAGIC) and not result.topics:
+            raise BagError(f"{location.mcap}: {result.problem}; allowed: an MCAP file written by rosbag2 or lce-car")
+        raise BagError(f"{location.mcap}: damaged: {result.problem}; {REPAIR_HINT}")
+    if result.profile != "ros2":
+        raise BagError(f"{location.mcap}: MCAP profile {result.profile!r}; allowed: 'ros2' (a rosbag2 bag)")
+    if location.metadata is not None:
+        _check_counts(location, result)
+    return Bag(location, result)
+
+
+def _check_counts(location: BagLocation, result: ScanResult) -> None:
+    assert location.metadata is not None
+    expected = location.metadata.get("message_count")
+    if isinstance(expected, int) and expected != len(result.messages):
+        raise BagError(
+            f"{location.directory}: metadata.yaml says {expected} messages, the MCAP file holds "
+            f"{len(result.messages)}; {REPAIR_HINT}"
+        )
+

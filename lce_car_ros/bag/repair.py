@@ -1,0 +1,97 @@
+"""Recovering a damaged bag (a recorder killed by SIGKILL, a truncated copy, a bad chunk).
+
+:func:`repair` walks the MCAP file with :func:`lce_car_ros.bag.reader.scan`, which keeps every
+record up to the first truncated or corrupt one (chunks only when their CRC matches), and
+writes what it kept as a NEW complete bag (indexed MCAP + metadata.yaml). The source is only
+read, never written. The new bag's ``custom_data`` carries the source's own ``custom_data``
+(from its start record) and ``lce_car_ros.repair``: a JSON object saying what was recovered.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from lce_car_ros.bag.reader import BagLocation, locate, scan
+from lce_car_ros.bag.writer import MAGIC, START_RECORD, BagWriter, TopicSpec
+from lce_car_ros.core.errors import BagError
+
+REPAIR_KEY = "lce_car_ros.repair"
+
+
+@dataclass(frozen=True)
+class RepairReport:
+    source: Path
+    output: Path
+    complete_source: bool
+    problem: str | None
+    recovered_messages: int
+    recovered_bytes: int
+    file_bytes: int
+    topic_counts: dict[str, int]
+    last_log_time: int | None  # ns
+
+    def as_dict(self) -> dict[str, object]:
+        return {
+            "source": str(self.source),
+            "output": str(self.output),
+            "complete_source": self.complete_source,
+            "problem": self.problem,
+            "recovered_messages": self.recovered_messages,
+            "recovered_bytes": self.recovered_bytes,
+            "file_bytes": self.file_bytes,
+            "topic_counts": self.topic_counts,
+            "last_log_time_ns": self.last_log_time,
+        }
+
+
+def default_output(source: Path) -> Path:
+    return source.parent / f"{source.name}.repaired"
+
+
+def _locate_lenient(path: Path) -> BagLocation:
+    try:
+        return locate(path)
+    except BagError:
+        if path.is_dir():  # metadata.yaml unreadable or inconsistent: fall back to the .mcap alone
+            mcaps = sorted(q for q in path.iterdir() if q.suffix == ".mcap" and q.is_file())
+            if len(mcaps) == 1:
+                return BagLocation(path, mcaps[0], None)
+        raise
+
+
+def repair(source: str | Path, output: str | Path | None = None) -> RepairReport:
+    """Write the recoverable part of the bag at ``source`` as a new bag at ``output``."""
+    location = _locate_lenient(Path(source))
+    out = Path(output) if output is not None else default_output(location.directory)
+    if out.exists():
+        raise BagError(f"{out}: already exists; refusing to overwrite it (choose a new --out)")
+    if out.resolve() == location.directory.resolve():
+        raise BagError(f"{out}: is the source bag; allowed: a new directory")
+    result = scan(location.mcap)
+    if result.good_bytes <= len(MAGIC):
+        raise BagError(f"{location.mcap}: {result.problem}; nothing recoverable (allowed: an MCAP bag)")
+    custom = dict(result.metadata_records.get(START_RECORD, {}))
+    counts = result.topic_counts()
+    report = RepairReport(
+        source=location.directory,
+        output=out,
+        complete_source=result.complete,
+        problem=result.problem,
+        recovered_messages=len(result.messages),
+        recovered_bytes=result.good_bytes,
+        file_bytes=result.file_size,
+        topic_counts=counts,
+        last_log_time=max((m.log_time for m in result.messages), default=None),
+    )
+    custom[REPAIR_KEY] = json.dumps({k: v for k, v in report.as_dict().items() if k != "output"}, sort_keys=True)
+    writer = BagWriter(out, custom_data=custom, flush_interval_s=1e9, chunk_bytes=1 << 20)
+    try:
+        for info in result.topics.values():
+            writer.add_topic(TopicSpec(info.name, info.type, info.offered_qos or (), info.serialization_format))
+        for m in result.messages:
+            writer.write(m.topic, m.data, m.log_time, m.publish_time)
+    finally:
+        writer.close()
+    return report

@@ -1,0 +1,364 @@
+"""``recorder``: records every twin topic into a rosbag2 MCAP bag through DDS subscriptions.
+
+``ros2 run lce_car_ros recorder --ros-args -p bag:=DIR`` (or started by ``lce-car sim``
+through :func:`attach`). One raw subscription per topic of
+:data:`lce_car_ros.nodes.topics.TOPICS` (``/clock`` and ``/lce_car/parameter_changes``
+included), with the topic's reliability and durability (reliable, transient-local) and a
+keep-all history (nothing dropped while the recorder is busy), so the serialized CDR bytes go
+to the bag untouched. Log time of a message = its own sim time: header.stamp, the stamp
+of Clock/ParameterEvent, or t_k [s] (``data[1]``) of the twin's ``Float64MultiArray`` arrays;
+so the same run gives the same bag. Anything else gets the recorder's sim clock.
+
+Parameters: ``bag`` (directory, must not exist; default ``runs/<UTC timestamp>``),
+``flush_interval`` (s of wall time between fsyncs, default 0.25), ``parameters_json``
+(the parameter snapshot at start, stored as custom_data ``lce_car_ros.parameters``).
+SIGINT/SIGTERM close the bag completely; after SIGKILL, ``lce-car bag repair`` recovers all
+but the last ``flush_interval`` of it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import ok, try_shutdown
+from std_msgs.msg import Float64MultiArray
+
+from lce_car_ros.bag import schemas
+from lce_car_ros.bag.cdr import float64_array, leading_stamp_ns
+from lce_car_ros.bag.qos import Qos
+from lce_car_ros.bag.writer import DEFAULT_FLUSH_INTERVAL_S, BagWriter, TopicSpec
+from lce_car_ros.core.errors import LceCarError
+from lce_car_ros.nodes.topics import TOPICS, Topic
+
+NODE_NAME = "recorder"
+PARAMETERS_KEY = "lce_car_ros.parameters"
+RUN_KEY = "lce_car_ros.run"
+TOPICS_KEY = "lce_car_ros.topics"
+WHEEL_STEP_TOPIC = "/lce_car/wheel_step"
+
+
+def default_bag_directory(root: str | Path = "runs") -> Path:
+    """``runs/<UTC timestamp>`` (microseconds, so two runs never share one)."""
+    stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%S_%fZ")
+    return Path(root) / stamp
+
+
+def qos_record(profile: QoSProfile) -> Qos:
+    """The rosbag2 record of an rclpy QoS profile."""
+    def duration(d: Any) -> tuple[int, int]:
+        ns = int(d.nanoseconds)
+        return ns // 1_000_000_000, ns % 1_000_000_000
+
+    history = {HistoryPolicy.KEEP_LAST: "keep_last", HistoryPolicy.KEEP_ALL: "keep_all"}.get(
+        profile.history, "system_default")
+    reliability = {ReliabilityPolicy.RELIABLE: "reliable", ReliabilityPolicy.BEST_EFFORT: "best_effort"}.get(
+        profile.reliability, "system_default")
+    durability = {DurabilityPolicy.TRANSIENT_LOCAL: "transient_local", DurabilityPolicy.VOLATILE: "volatile"}.get(
+        profile.durability, "system_default")
+    return Qos(
+        history=history,
+        depth=int(profile.depth),
+        reliability=reliability,
+        durability=durability,
+        deadline=duration(profile.deadline),
+        lifespan=duration(profile.lifespan),
+        liveliness="automatic",
+        liveliness_lease_duration=duration(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+def reader_qos(offered: QoSProfile) -> QoSProfile:
+    """The recorder's reader: the topic's reliability and durability, but KEEP_ALL history.
+
+    A keep-last reader drops its oldest sample when the recorder's Python thread falls that
+    many messages behind (a busy machine); a keep-all reader holds them in the DDS cache,
+    which acknowledges them, so the writer may drop them from its own keep-last history."""
+    return QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_ALL,
+        depth=max(1, int(offered.depth)),
+        reliability=offered.reliability,
+        durability=offered.durability,
+    )
+
+
+def expected_publishers(t: Topic) -> int:
+    return len([p for p in t.publisher.split(",") if p.strip()])
+
+
+def stamp_ns(data: bytes) -> int | None:
+    """The leading stamp of a CDR message whose first field is a Header or Time, in ns."""
+    return leading_stamp_ns(data)
+
+
+def array_time_ns(data: bytes) -> int | None:
+    """t_k of a twin array message (``data[1]``, seconds) in ns; None if it has no such entry."""
+    values = float64_array(data)
+    if values is None:
+        values = np.asarray(deserialize_message(data, Float64MultiArray).data, dtype=np.float64)
+    if len(values) < 2 or not values[1] >= 0.0:
+        return None
+    return round(float(values[1]) * 1e9)
+
+
+class RecorderNode(Node):
+    """Subscribes to ``topics`` and writes every message to a new bag."""
+
+    def __init__(
+        self,
+        bag: str | Path | None = None,
+        *,
+        topics: Sequence[Topic] = TOPICS,
+        parameters: Mapping[str, object] | None = None,
+        run_info: Mapping[str, object] | None = None,
+        flush_interval_s: float | None = None,
+        node_name: str = NODE_NAME,
+        **node_kwargs: Any,
+    ) -> None:
+        node_kwargs.setdefault("parameter_overrides", [Parameter("use_sim_time", value=True)])  # type: ignore[no-untyped-call]
+        super().__init__(node_name, **node_kwargs)
+        dynamic = ParameterDescriptor(dynamic_typing=True)
+        bag_param = self.declare_parameter("bag", "" if bag is None else str(bag), dynamic).value
+        flush = self.declare_parameter(
+            "flush_interval", DEFAULT_FLUSH_INTERVAL_S if flush_interval_s is None else float(flush_interval_s),
+            dynamic,
+        ).value
+        snapshot = self.declare_parameter("parameters_json", "" if parameters is None else json.dumps(
+            dict(parameters), sort_keys=True), dynamic).value
+        if not isinstance(bag_param, str):
+            raise LceCarError(f"parameter 'bag': got {bag_param!r}; allowed: a directory path")
+        if isinstance(flush, bool) or not isinstance(flush, (int, float)) or not 0 < flush < 3600:
+            raise LceCarError(f"parameter 'flush_interval': got {flush!r}; allowed: seconds in (0, 3600)")
+        if not isinstance(snapshot, str):
+            raise LceCarError("parameter 'parameters_json': allowed: a JSON object as a string")
+        directory = Path(bag_param) if bag_param else default_bag_directory()
+        custom = {TOPICS_KEY: json.dumps([t.name for t in topics])}
+        if snapshot:
+            custom[PARAMETERS_KEY] = str(snapshot)
+        if run_info:
+            custom[RUN_KEY] = json.dumps(dict(run_info), sort_keys=True)
+        self._lock = threading.Lock()
+        self.writer = BagWriter(directory, custom_data=custom, flush_interval_s=float(flush))
+        self.directory = self.writer.directory
+        self.topics = tuple(topics)
+        self._stamped: dict[str, str] = {}
+        self._recorded_subs: dict[str, Any] = {}
+        for t in self.topics:
+            self.writer.add_topic(TopicSpec(t.name, t.type_name, (qos_record(t.qos()),)))
+            self._stamped[t.name] = (
+                "stamp" if schemas.first_field_is_stamp(t.type_name)
+                else "array" if t.type_name == "std_msgs/msg/Float64MultiArray" else "clock"
+            )
+            self._recorded_subs[t.name] = self.create_subscription(
+                t.message_class, t.name, self._callback_for(t.name), reader_qos(t.qos()), raw=True
+            )
+        # Wall-clock timer: flushes during quiet periods too (the writer also checks on each write).
+        self._flush_timer = self.create_timer(0.05, self._flush_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.closed = False
+        self.on_message: Callable[[str, int, bytes], None] | None = None
+        self.get_logger().info(  # type: ignore[no-untyped-call]
+            f"recording {len(self.topics)} topics into {self.directory}")
+
+    def _callback_for(self, topic: str) -> Callable[[bytes], None]:
+        how = self._stamped[topic]
+
+        def callback(data: bytes) -> None:
+            log_time = stamp_ns(data) if how == "stamp" else array_time_ns(data) if how == "array" else None
+            if log_time is None:
+                log_time = max(self.get_clock().now().nanoseconds, 0)
+            with self._lock:
+                if not self.closed:
+                    self.writer.write(topic, data, log_time)
+            if self.on_message is not None:
+                self.on_message(topic, log_time, data)
+
+        return callback
+
+    def _flush_due(self) -> None:
+        with self._lock:
+            if not self.closed:
+                self.writer.flush_if_due()
+
+    def matched(self) -> bool:
+        """True when every subscription sees all of its topic's publishers."""
+        return all(
+            self._recorded_subs[t.name].get_publisher_count() >= expected_publishers(t) for t in self.topics
+        )
+
+    def unmatched(self) -> list[str]:
+        return [t.name for t in self.topics
+                if self._recorded_subs[t.name].get_publisher_count() < expected_publishers(t)]
+
+    @property
+    def counts(self) -> dict[str, int]:
+        with self._lock:
+            return self.writer.message_counts
+
+    def close(self) -> Path:
+        """Finish the bag (idempotent); returns its directory."""
+        with self._lock:
+            if not self.closed:
+                self.closed = True
+                self.writer.close()
+        return self.directory
+
+
+def attach(
+    executor: Any,
+    *,
+    bag: str | Path | None,
+    parameters: Mapping[str, object] | None = None,
+    run_info: Mapping[str, object] | None = None,
+    topics: Iterable[Topic] = TOPICS,
+    context: Any = None,
+) -> RecorderNode:
+    """The hook for ``sim``: a recorder node added to ``executor``; call :meth:`RecorderNode.matched`
+    before stepping and :meth:`RecorderNode.close` at the end (also on SIGINT/SIGTERM)."""
+    kwargs: dict[str, Any] = {}
+    if context is not None:
+        kwargs["context"] = context
+    node = RecorderNode(bag, topics=tuple(topics), parameters=parameters, run_info=run_info, **kwargs)
+    executor.add_node(node)
+    return node
+
+
+class SimRecorder:
+    """The recorder ``lce-car sim`` uses (the hook of :mod:`lce_car_ros.nodes.sim`).
+
+    It runs in its own rclpy context and executor thread (its own DDS participant), so
+    ``node`` is None for the sim's executor. ``ready()`` is True once every subscription has
+    matched all publishers of its topic; the twin stays paused until then, and since every
+    twin topic is reliable and transient-local, nothing published after that is missed.
+    ``close()`` first waits until the last exchange's wheel step is in and the topics have
+    been quiet for ``quiet_s``, or (an interrupted run) quiet for 1 s, at most
+    ``drain_timeout_s`` in all; then it closes the bag.
+    """
+
+    node: Any = None
+
+    def __init__(self, bag: Path, config: Any, *, quiet_s: float = 0.3, drain_timeout_s: float = 10.0) -> None:
+        self._quiet_s = quiet_s
+        self._drain_timeout_s = drain_timeout_s
+        self._last_k = int(config.exchanges) if getattr(config, "duration", 0) > 0 else None
+        run_info = {
+            "duration": float(config.duration), "exchange_dt": float(config.exchange_dt),
+            "substep": float(config.substep), "rtf": float(config.rtf),
+            "mode": "processes" if config.processes else "composed",
+        }
+        self._context = Context()
+        rclpy.init(context=self._context, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.recorder = RecorderNode(bag, parameters=config.parameters.as_dict(), run_info=run_info,
+                                         context=self._context)
+        except BaseException:
+            try_shutdown(context=self._context)
+            raise
+        self.directory = self.recorder.directory
+        self._last_message = time.monotonic()
+        self._max_wheel_k = -1
+        self.recorder.on_message = self._seen
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self.recorder)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name="lce_car_recorder", daemon=True)
+        self._thread.start()
+
+    def _seen(self, topic: str, log_time: int, data: bytes) -> None:
+        del log_time
+        self._last_message = time.monotonic()
+        if topic == WHEEL_STEP_TOPIC:
+            values = float64_array(data)
+            if values is None:
+                values = np.asarray(deserialize_message(data, Float64MultiArray).data)
+            if len(values):
+                self._max_wheel_k = max(self._max_wheel_k, int(values[0]))
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except (ExternalShutdownException, RuntimeError):
+                return
+
+    def ready(self) -> bool:
+        return self.recorder.matched()
+
+    def close(self) -> None:
+        deadline = time.monotonic() + self._drain_timeout_s
+        while time.monotonic() < deadline:
+            caught_up = self._last_k is None or self._max_wheel_k >= self._last_k
+            quiet = time.monotonic() - self._last_message
+            if (caught_up and quiet >= self._quiet_s) or quiet >= 1.0:  # 1 s: an interrupted run
+                break
+            time.sleep(0.02)
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.recorder.close()
+        self._executor.shutdown()
+        self.recorder.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown(context=self._context)
+
+
+def install() -> None:
+    """Register :class:`SimRecorder` as the recorder of ``lce-car sim`` (idempotent)."""
+    from lce_car_ros.nodes import sim  # noqa: PLC0415
+
+    sim.register_recorder(SimRecorder)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``ros2 run lce_car_ros recorder --ros-args -p bag:=DIR``: record until SIGINT/SIGTERM."""
+    rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        del signum
+        stop.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        node = RecorderNode()
+    except LceCarError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and ok():
+            executor.spin_once(timeout_sec=0.05)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        directory = node.close()
+        counts = node.writer.message_counts
+        executor.remove_node(node)
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
+    print(f"recorder: wrote {directory} ({sum(counts.values())} messages)", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,123 @@
+"""`lce-car analyze`: summary, CSV and figures of a twin bag; one-line exit 2 on bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from lce_car_ros.analysis.bag_series import load_run
+from lce_car_ros.bag.writer import BagWriter, TopicSpec
+from lce_car_ros.cli.main import main
+from lce_car_ros.core.coupling import CoupledRun
+from lce_car_ros.core.metrics import summarize
+from lce_car_ros.core.schema import Parameters
+from test.bag.synthetic import cdr, stamp_ns
+from test.bag.twin_bag import write_twin_bag
+
+EXCHANGES = 400  # 20 τ at Δ = 0.05
+
+
+@pytest.fixture(scope="module")
+def twin_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return write_twin_bag(tmp_path_factory.mktemp("twin") / "run", exchanges=EXCHANGES)
+
+
+def _snapshot(path: Path) -> dict[str, bytes]:
+    if path.is_file():
+        return {path.name: path.read_bytes()}
+    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
+
+
+def bad_inputs(root: Path, good: Path) -> dict[str, Path]:
+    """Every kind of unreadable input named by issue 4, built under ``root``."""
+    root.mkdir(parents=True, exist_ok=True)
+    out: dict[str, Path] = {"missing": root / "missing"}
+    (root / "plain").mkdir()
+    (root / "plain" / "notes.txt").write_text("not a bag")
+    out["not a bag"] = root / "plain"
+    foreign = root / "foreign"
+    with BagWriter(foreign) as w:  # a valid rosbag2 bag, but not of the twin
+        w.add_topic(TopicSpec("/chatter", "sensor_msgs/msg/Temperature"))
+        for k in range(10):
+            w.write("/chatter", cdr("sensor_msgs/msg/Temperature", k), stamp_ns(k))
+    out["foreign"] = foreign
+    (mcap,) = good.glob("*.mcap")
+    data = mcap.read_bytes()
+    (root / "truncated").mkdir()
+    (root / "truncated" / mcap.name).write_bytes(data[: len(data) // 2])
+    out["truncated"] = root / "truncated"
+    flipped = bytearray(data)
+    flipped[len(data) // 3] ^= 0x55
+    (root / "badcrc").mkdir()
+    (root / "badcrc" / mcap.name).write_bytes(bytes(flipped))
+    (root / "badcrc" / "metadata.yaml").write_bytes((good / "metadata.yaml").read_bytes())
+    out["bad crc"] = root / "badcrc"
+    (root / "random").mkdir()
+    (root / "random" / "random_0.mcap").write_bytes(os.urandom(5000))
+    out["random bytes"] = root / "random"
+    return out
+
+
+def test_summary_is_the_coupled_runs(twin_bag: Path, capsys: pytest.CaptureFixture[str]):
+    assert main(["analyze", str(twin_bag), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    expected = summarize(CoupledRun(Parameters()).run(EXCHANGES)).as_dict()
+    for key in ("pattern", "mean_speed", "amplitude", "period", "net_work", "cycles", "energy_residual"):
+        assert payload[key] == expected[key], key
+    assert payload["coverage"]["exchanges"] == EXCHANGES + 1 and payload["coverage"]["complete"]
+    assert payload["parameters"] == Parameters().as_dict()
+    assert payload["lost"] == []
+
+
+def test_csv_and_plots(twin_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    out_csv, plots = tmp_path / "series.csv", tmp_path / "plots"
+    assert main(["analyze", str(twin_bag), "--csv", str(out_csv), "--plots", str(plots)]) == 0
+    out = capsys.readouterr().out
+    assert "pattern      self-propulsion" in out and f"wrote        {out_csv}" in out
+    rows = list(csv.DictReader(out_csv.open()))
+    assert len(rows) == EXCHANGES + 1
+    run = load_run(twin_bag)
+    assert float(rows[123]["theta"]) == run.trajectory.samples[123, 1]
+    assert float(rows[0]["rope_length_0"]) == 1.0 and float(rows[0]["total_torque"]) < 0
+    for name in ("fig2.png", "fig3.png"):
+        assert (plots / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    before = _snapshot(tmp_path)
+    assert main(["analyze", str(twin_bag), "--csv", str(out_csv)]) == 2  # never overwritten
+    assert main(["analyze", str(twin_bag), "--plots", str(plots)]) == 2
+    assert _snapshot(tmp_path) == before
+
+
+def test_every_kind_of_bad_input_gives_one_line_and_exit_2(twin_bag: Path, tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]):
+    cases = bad_inputs(tmp_path / "in", twin_bag)
+    before = _snapshot(tmp_path / "in")
+    expected_words = {"missing": "no such file", "not a bag": "not a bag", "foreign": "not a recording of the twin",
+                      "truncated": "truncated", "bad crc": "CRC", "random bytes": "not an MCAP file"}
+    for kind, path in cases.items():
+        out_csv = tmp_path / f"{kind}.csv"
+        assert main(["analyze", str(path), "--csv", str(out_csv)]) == 2, kind
+        captured = capsys.readouterr()
+        lines = captured.err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("lce-car: error:"), (kind, captured.err)
+        assert expected_words[kind] in lines[0], (kind, lines[0])
+        assert "Traceback" not in captured.err and not out_csv.exists()
+    assert _snapshot(tmp_path / "in") == before  # nothing written over the input
+
+
+def test_bag_info_and_repair_commands(twin_bag: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]):
+    assert main(["bag", "info", str(twin_bag), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    counts = {t["name"]: t["count"] for t in info["topics"]}
+    assert counts["/lce_car/wheel_step"] == EXCHANGES + 1 and counts["/lce_car/parameter_changes"] == 3
+    cases = bad_inputs(tmp_path / "in", twin_bag)
+    assert main(["bag", "repair", str(cases["truncated"]), "--out", str(tmp_path / "fixed"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert not report["complete_source"] and report["recovered_messages"] > 0
+    assert main(["bag", "repair", str(cases["truncated"]), "--out", str(tmp_path / "fixed")]) == 2  # exists
+    assert "already exists" in capsys.readouterr().err
+    assert main(["bag", "repair", str(cases["random bytes"]), "--out", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
