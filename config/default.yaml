@@ -21,9 +21,9 @@
     # δ [L_i] a finite number in [0, 10]: Rolling resistance coefficient δ / L_i; rolling torque 2 g δ M (eq. 8).
     rolling_resistance: 0.01
     # M [1] a finite number in [0.001, 1000000]: Wheel mass over ball mass, M / m (eq. 17; the paper gives no value).
-    mass_ratio: 1.0
+    mass_ratio: 1.5
     # L0 [L_i] a finite number in [0, 1000]: Distance from the ball to the turntable centre, L0 / L_i (Table 1: 2–4).
-    ball_offset: 3.0
+    ball_offset: 2.5
     # n [1] an integer in [1, 64]: Number of tubes, evenly spaced at φ_i = 2π(i−1)/n.
     tube_count: 2
     # θ(0) [rad] a finite number in [-6.283185307179586, 6.283185307179586]: Wheel angle at t = 0, clockwise positive (eq. 18: 1.75π).

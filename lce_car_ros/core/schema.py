@@ -214,11 +214,11 @@ class Parameters:
         "Rolling resistance coefficient δ / L_i; rolling torque 2 g δ M (eq. 8).",
     )
     mass_ratio: float = _param(
-        "M", 1.0, "1", Interval(0.001, 1.0e6), _V,
+        "M", 1.5, "1", Interval(0.001, 1.0e6), _V,
         "Wheel mass over ball mass, M / m (eq. 17; the paper gives no value).",
     )
     ball_offset: float = _param(
-        "L0", 3.0, "L_i", Interval(0.0, 1000.0), _E,
+        "L0", 2.5, "L_i", Interval(0.0, 1000.0), _E,
         "Distance from the ball to the turntable centre, L0 / L_i (Table 1: 2–4).",
     )
     tube_count: int = _param(

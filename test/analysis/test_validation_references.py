@@ -56,4 +56,7 @@ def test_truncation_matches_a_direct_solve():
 def test_static_case_is_static_and_base_case_self_propels():
     assert references.load(SHIPPED / "fig2a_static.json").summary["pattern"] == "static"
     base = references.load(SHIPPED / "fig2c_self_propulsion.json").summary
-    assert base["pattern"] == "self-propulsion" and base["mean_speed"] == pytest.approx(2.297, abs=0.01)
+    assert base["pattern"] == "self-propulsion"
+    ref = references.load(SHIPPED / "fig2c_self_propulsion.json")
+    rk4 = summarize(get_solver("rk4").solve(ref.parameters, RunSettings(t_end=ref.t_end)))
+    assert base["mean_speed"] == pytest.approx(rk4.mean_speed, rel=1e-3)  # the paper's scheme agrees

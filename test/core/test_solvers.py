@@ -92,10 +92,9 @@ def test_dark_wheel_decelerates_as_the_closed_form_and_stops_on_time(method, rto
 def test_stiction_holds_while_torque_is_below_threshold_then_breaks_away_on_time(method):
     # At rest with tube 0 at ψ = θ0/2 (lit, full lever arm): the torque g·gain·T0(1 − e^−t)
     # crosses 2gδM at t* = −ln(1 − 2gδM / (g gain T0)).
-    p = Parameters().replace(
-        initial_angular_velocity=0.0, initial_angle=0.25 * math.pi, rolling_resistance=0.05
-    )
+    p = Parameters().replace(initial_angular_velocity=0.0, initial_angle=0.25 * math.pi)
     top = p.gravity * p.displacement_gain * p.limit_temperature
+    p = p.replace(rolling_resistance=0.6 * top / (2 * p.gravity * p.mass_ratio))  # threshold at 60 % of the top
     t_star = -math.log(1.0 - p.stiction_torque / top)
     traj = solve(p, RunSettings(t_end=t_star + 1.0, sample_dt=0.01), method)
     starts = traj.events_of(EventKind.START)
