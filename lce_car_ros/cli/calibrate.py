@@ -1,0 +1,65 @@
+"""``lce-car calibrate``: score the paper's claims over a grid of mass ratio × ball offset."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from lce_car_ros.analysis.calibration import (
+    DEFAULT_MASS_RATIOS,
+    DEFAULT_OFFSETS,
+    best,
+    calibrate,
+    check_grid,
+    claims_total,
+)
+from lce_car_ros.cli._common import UsageError, parameters_from, print_json
+from lce_car_ros.cli.sweep import add_run_options, check_memory, make_pool, run_settings
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: comma-separated numbers") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: one or more finite comma-separated numbers")
+    return values
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser("calibrate", help="score the paper's claims over mass_ratio × ball_offset")
+    p.add_argument("--mass-ratios", type=_floats, default=list(DEFAULT_MASS_RATIOS), metavar="M1,M2,...",
+                   help="mass ratios M (default " + ",".join(f"{m:g}" for m in DEFAULT_MASS_RATIOS) + ")")
+    p.add_argument("--offsets", type=_floats, default=list(DEFAULT_OFFSETS), metavar="L1,L2,...",
+                   help="ball offsets L0 (default " + ",".join(f"{x:g}" for x in DEFAULT_OFFSETS) + ")")
+    add_run_options(p, plots=False)
+    p.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    base = parameters_from(args)
+    settings = run_settings(args)
+    check_grid(args.mass_ratios, args.offsets)
+    if len(set(args.mass_ratios)) != len(args.mass_ratios) or len(set(args.offsets)) != len(args.offsets):
+        raise UsageError("--mass-ratios/--offsets: got repeated values; allowed: distinct values")
+    check_memory(400 * len(args.mass_ratios) * len(args.offsets), settings, "calibrate")
+    with make_pool(args) as pool:
+        points = calibrate(base, args.mass_ratios, args.offsets, pool.runner(settings, label="calibrate"))
+    top = best(points)
+    total = claims_total()
+    if args.json:
+        print_json({
+            "claims": total,
+            "best": {"mass_ratio": top.mass_ratio, "ball_offset": top.ball_offset, "score": top.score},
+            "current_defaults": {"mass_ratio": base.mass_ratio, "ball_offset": base.ball_offset},
+            "grid": [g.as_dict() for g in points],
+            "t_end": settings.t_end, "dt": settings.dt,
+        })
+        return 0
+    print(f"score = claims agreeing out of {total} (mean |log error| of the critical values)")
+    for g in sorted(points, key=lambda g: (-g.score, g.log_error)):
+        print(f"M={g.mass_ratio:<6g} L0={g.ball_offset:<5g} score {g.score:>2}/{total}  log error {g.log_error:.3f}")
+    print(f"best: M={top.mass_ratio:g}, L0={top.ball_offset:g} (current defaults: "
+          f"M={base.mass_ratio:g}, L0={base.ball_offset:g})")
+    return 0

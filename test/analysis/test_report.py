@@ -1,0 +1,93 @@
+"""Report pieces and the analysis commands: JSON, PNGs, one-line errors, nothing overwritten."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from lce_car_ros.analysis.calibration import Claim, GridPoint
+from lce_car_ros.analysis.report import calibration_table, claims_table, plot_sweep, write_markdown
+from lce_car_ros.analysis.sweeps import Sweep
+from lce_car_ros.cli.main import main
+from lce_car_ros.core.metrics import Pattern, Summary
+
+PNG = b"\x89PNG\r\n\x1a\n"
+FAST = ["--t-end", "80", "--no-progress"]
+
+
+def _summary(v: float) -> Summary:
+    return Summary(Pattern.SELF_PROPULSION, v, 0.1 * v, 3.0, 5, 1.0, 0.4, 0.6, 1e-14)
+
+
+def test_tables_mark_each_claim() -> None:
+    claims = [Claim("a", "paper says 1", "1.01", True), Claim("b", "paper says 2", "5", False)]
+    text = claims_table(claims)
+    assert "| `a` | paper says 1 | 1.01 | agrees |" in text
+    assert "| `b` | paper says 2 | 5 | **disagrees** |" in text
+    grid = calibration_table([GridPoint(1.0, 3.0, tuple(claims)), GridPoint(2.0, 3.0, (claims[0],))], 2)
+    assert "| 1 | 1/2" in grid and "| 2 | 1/2" in grid
+
+
+def test_figures_and_report_are_never_overwritten(tmp_path: Path) -> None:
+    s = Sweep("gravity", (1.0, 2.0, 3.0), tuple(_summary(v) for v in (1.0, 2.0, 3.0)))
+    png = plot_sweep(s, tmp_path / "s.png")
+    assert png.read_bytes().startswith(PNG)
+    with pytest.raises(FileExistsError):
+        plot_sweep(s, tmp_path / "s.png")
+    md = write_markdown(tmp_path / "r.md", [("A", "body")], "T")
+    assert md.read_text().startswith("# T\n\n## A\n\nbody")
+    with pytest.raises(FileExistsError):
+        write_markdown(tmp_path / "r.md", [], "T")
+
+
+def test_sweep_command_json_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plots = tmp_path / "plots"
+    assert main(["sweep", "T0", "0.5", "1.5", "3", *FAST, "--json", "--plots", str(plots)]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert [p["value"] for p in payload["points"]] == [0.5, 1.0, 1.5]
+    assert all(p["pattern"] in ("static", "self-propulsion", "undetermined") for p in payload["points"])
+    png = plots / "sweep_limit_temperature.png"
+    before = png.read_bytes()
+    assert before.startswith(PNG)
+    assert main(["sweep", "T0", "0.5", "1.5", "3", *FAST, "--plots", str(plots)]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert png.read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["sweep", "T0", "1", "0.5", "3"],
+        ["sweep", "T0", "0", "1", "0"],
+        ["sweep", "warp", "0", "1", "3"],
+        ["sweep", "T0", "0", "1", "3", "--set", "nope=1"],
+        ["sweep", "T0", "0", "1", "3", "--t-end", "1e12", "--dt", "1e-6"],
+        ["critical", "warp"],
+        ["critical", "T0", "--range", "1", "0"],
+        ["phase-diagram", "--t0-count", "100000", "--alpha-count", "100000"],
+        ["phase-diagram", "--t0-count", "0"],
+        ["calibrate", "--mass-ratios", "abc"],
+        ["calibrate", "--mass-ratios", "-1"],
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("lce-car") and "\n" not in err and "Traceback" not in err
+
+
+def test_critical_command(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["critical", "delta", "--initial", "rest", "--scan", "4", "--tolerance", "0.01", *FAST, "--json"]
+    assert main(argv) == 0
+    (r,) = json.loads(capsys.readouterr().out)["results"]
+    assert r["initial"] == "rest" and r["claimed"] == [0.03]
+    assert len(r["analytic_eq21_with_M"]) == 1 and len(r["critical"]) >= 1
+
+
+def test_reproduce_refuses_an_existing_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "report.md").write_text("mine")
+    assert main(["reproduce", "--out", str(tmp_path)]) == 2
+    assert "refusing to overwrite" in capsys.readouterr().err
+    assert (tmp_path / "report.md").read_text() == "mine"
