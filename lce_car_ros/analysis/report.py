@@ -17,6 +17,7 @@ from lce_car_ros.analysis.calibration import Claim, GridPoint
 from lce_car_ros.analysis.critical import PI, CriticalResult
 from lce_car_ros.analysis.phase import PhaseDiagram
 from lce_car_ros.analysis.sweeps import Sweep, TrendRow
+from lce_car_ros.core.metrics import summarize
 from lce_car_ros.core.model import displacement
 from lce_car_ros.core.solvers.base import Trajectory
 
@@ -113,7 +114,9 @@ def plot_fig3(tr: Trajectory, path: Path) -> Path:
     """Driving and damping torque against θ over one steady cycle (Fig. 3a,b)."""
     p = tr.parameters
     plt = _pyplot()
-    window = tr.t >= tr.t[-1] - 2 * 3.5
+    period = summarize(tr).period  # one revolution is n cycles of 2π/n
+    span = p.tube_count * period if math.isfinite(period) else 0.5 * float(tr.t[-1])
+    window = tr.t >= tr.t[-1] - span
     theta = tr.theta[window]
     x = np.asarray(displacement(tr.temperature[window], p))
     n = p.tube_count
@@ -124,8 +127,8 @@ def plot_fig3(tr: Trajectory, path: Path) -> Path:
     ax.plot(np.mod(theta, 2 * PI), drive, ".", ms=1.5, label="driving torque")
     ax.plot(np.mod(theta, 2 * PI), damp, ".", ms=1.5, label="damping torque β ω Σ(x+L0)²")
     ax.set_xlabel("θ mod 2π")
-    ax.set_ylabel("torque [m g L_i units]")
-    ax.set_title("Fig. 3a,b: torques over the steady cycle")
+    ax.set_ylabel("torque [m L_i²/τ²]")
+    ax.set_title("Fig. 3a,b: torques over the last revolution")
     ax.legend(fontsize=7, markerscale=5)
     fig.tight_layout()
     return _save(fig, path)
