@@ -26,6 +26,8 @@ NODE_EXECUTABLES = {
     "light_source": "lce_car_ros.nodes.light_source:main",
     "lce_engine": "lce_car_ros.nodes.lce_engine:main",
     "vehicle_odometry": "lce_car_ros.nodes.vehicle_odometry:main",
+    "recorder": "lce_car_ros.nodes.recorder:main",
+    "validator": "lce_car_ros.nodes.validator:main",
 }
 CLI = {"lce-car": "lce_car_ros.cli.main:main"}
 

@@ -7,7 +7,21 @@ import sys
 from collections.abc import Sequence
 
 from lce_car_ros import __version__
-from lce_car_ros.cli import schema, simulate
+from lce_car_ros.cli import (
+    analyze,
+    bag,
+    calibrate,
+    critical,
+    param,
+    phase_diagram,
+    references,
+    reproduce,
+    schema,
+    simulate,
+    sweep,
+    validate,
+)
+from lce_car_ros.cli import sim as sim_cli
 from lce_car_ros.cli._common import PROG, OneLineParser, dispatch
 
 
@@ -16,7 +30,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=OneLineParser)
     # One line per subcommand module; each module's register() adds its parser.
-    for module in (simulate, schema):
+    for module in (
+        simulate, schema, bag, analyze, references, validate,
+        sweep, critical, phase_diagram, calibrate, reproduce,
+        sim_cli, param,
+    ):
         module.register(sub)
     return parser
 

@@ -34,7 +34,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -277,7 +277,7 @@ class SimRecorder:
         self._last_message = time.monotonic()
         self._max_wheel_k = -1
         self.recorder.on_message = self._seen
-        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor = _make_executor(self._context)
         self._executor.add_node(self.recorder)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="lce_car_recorder", daemon=True)
@@ -319,6 +319,18 @@ class SimRecorder:
         try_shutdown(context=self._context)
 
 
+def _make_executor(context: Any) -> Any:
+    """The twin's executor (EventsExecutor where available): it runs one callback per message.
+
+    SingleThreadedExecutor takes at most one message per subscription per wait, so a topic
+    with two messages per exchange (/lce_car/rope_temperature) fell behind whenever the
+    recorder's thread was saturated, its reader's history filled and the keep-last writer
+    dropped samples (found by benchmarks/soak.py: 10 % of the temperatures lost over 1000 τ)."""
+    from lce_car_ros.nodes.sim import make_executor  # noqa: PLC0415 - sim imports nothing of this module
+
+    return make_executor(context)
+
+
 def install() -> None:
     """Register :class:`SimRecorder` as the recorder of ``lce-car sim`` (idempotent)."""
     from lce_car_ros.nodes import sim  # noqa: PLC0415
@@ -343,7 +355,7 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"recorder: error: {exc}", file=sys.stderr)
         try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    executor = _make_executor(node.context)
     executor.add_node(node)
     try:
         while not stop.is_set() and ok():

@@ -1,0 +1,253 @@
+"""The lockstep protocol shared by the three nodes (docs/twin.md, "Lockstep").
+
+A node processes exchange k only when (1) its input array for k has arrived and (2) it holds
+every change record that the input's revision counters announce (and, for k = 0, the start
+record of every owner). It then applies the records that take effect at k, runs its role
+from :mod:`lce_car_ros.core.coupling` and publishes its outputs, stamped with its own record
+counts. No wall-clock wait is involved, so the trajectory does not depend on scheduling.
+
+An owner that accepts a change while its last processed exchange is d makes it apply from
+exchange d + 2: no node can have processed that exchange yet, and every node's input for it
+carries (transitively) the owner's new count.
+"""
+
+from __future__ import annotations
+
+import array
+import os
+import sys
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import rclpy
+from builtin_interfaces.msg import Time
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node as RosNode
+from rclpy.parameter import Parameter
+from rclpy.utilities import ok as rclpy_ok
+from rclpy.utilities import try_shutdown
+from std_msgs.msg import Float64MultiArray
+
+from lce_car_ros.core.coupling import OWNERS, exchange_time, revisions_of
+from lce_car_ros.core.errors import ParameterError
+from lce_car_ros.core.schema import Node, Parameters, owned_by, spec
+from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._params import (
+    ChangeRecord,
+    as_float_if_exact,
+    descriptor,
+    refusal,
+    ros_parameter,
+    start_values,
+)
+
+
+class ProtocolError(RuntimeError):
+    """The lockstep saw something it cannot have: a change record that arrived too late."""
+
+
+def float_array(values: Sequence[float]) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    msg.data = array.array("d", values)
+    return msg
+
+
+class TwinNode(RosNode):
+    """Base of light_source, lce_engine and vehicle_odometry: parameters and lockstep."""
+
+    ROLE: Node
+    INPUT: topics.Topic | None = None
+
+    def __init__(self, *, parameter_overrides: Sequence[Parameter] = (), **kwargs: Any) -> None:
+        overrides = [ros_parameter("use_sim_time", True), *parameter_overrides]
+        super().__init__(self.ROLE.value, parameter_overrides=overrides, **kwargs)
+        self.records: dict[Node, list[ChangeRecord]] = {o: [] for o in OWNERS}
+        self.last_done = -1  # last exchange processed
+        self.next_k = 0
+        self.inbox: dict[int, tuple[float, ...]] = {}
+        self.in_force: Parameters | None = None  # the parameters of the exchange being processed
+        self.protocol_error: str | None = None
+        own = {}
+        for s in owned_by(self.ROLE):
+            value = self.declare_parameter(s.name, s.default, descriptor(s)).value
+            try:
+                own[s.name] = spec(s.name).coerce(value)
+            except ParameterError as exc:
+                raise SystemExitError(str(exc)) from None
+        self.known: dict[str, float | int] = {**Parameters().as_dict(), **own}
+        self.declare_controls()
+        self.add_pre_set_parameters_callback(as_float_if_exact)
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._post_set)
+        self.change_pub = self.create_publisher(
+            topics.PARAMETER_CHANGES.message_class, topics.PARAMETER_CHANGES.name, topics.PARAMETER_CHANGES.qos()
+        )
+        self.create_subscription(
+            topics.PARAMETER_CHANGES.message_class, topics.PARAMETER_CHANGES.name, self._on_record,
+            topics.PARAMETER_CHANGES.qos(),
+        )
+        if self.INPUT is not None:
+            self.create_subscription(self.INPUT.message_class, self.INPUT.name, self._on_input, self.INPUT.qos())
+        self._publish_record(ChangeRecord(self.ROLE, 1, 0, start_values(self.ROLE, self._known_parameters())))
+
+    # ------------------------------------------------------------------ hooks for subclasses
+    def declare_controls(self) -> None:
+        """Declare non-schema (run control) parameters."""
+
+    def validate_controls(self, changes: list[Parameter]) -> str | None:  # noqa: ARG002
+        return None
+
+    def apply_controls(self, changes: list[Parameter]) -> None:
+        """React to accepted run-control changes."""
+
+    def process(self, k: int, data: tuple[float, ...], revs: tuple[int, int, int]) -> None:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ parameters
+    def _known_parameters(self) -> Parameters:
+        try:
+            return Parameters.from_mapping(self.known)
+        except ParameterError:
+            # A cross-owner rule can fail before the other owners' start records are in.
+            return Parameters.from_mapping({s.name: self.known[s.name] for s in owned_by(self.ROLE)})
+
+    def _on_set(self, changes: list[Parameter]) -> SetParametersResult:
+        schema_changes = [p for p in changes if p.name in Parameters.SPECS]
+        try:
+            reason = refusal(schema_changes, self._known_parameters()) if schema_changes else None
+        except ParameterError as exc:
+            reason = str(exc)
+        if reason is None:
+            reason = self.validate_controls([p for p in changes if p.name not in Parameters.SPECS])
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, changes: list[Parameter]) -> None:
+        schema_changes = tuple((p.name, p.value) for p in changes if p.name in Parameters.SPECS)
+        if schema_changes:
+            own = self.records[self.ROLE]
+            record = ChangeRecord(self.ROLE, len(own) + 1, self.last_done + 2, schema_changes)
+            self._publish_record(record)
+            self.get_logger().info(  # type: ignore[no-untyped-call]
+                f"accepted {', '.join(f'{n}={v!r}' for n, v in schema_changes)}: applies from exchange "
+                f"{record.exchange}"
+            )
+        self.apply_controls([p for p in changes if p.name not in Parameters.SPECS])
+
+    def _publish_record(self, record: ChangeRecord) -> None:
+        self._store(record)
+        dt = self.exchange_dt_s()
+        self.change_pub.publish(record.to_msg(record.exchange * dt if dt is not None else 0.0))
+
+    def exchange_dt_s(self) -> float | None:
+        """Δ in seconds, for record stamps (None until known)."""
+        return getattr(self, "_exchange_dt_s", None)
+
+    def _store(self, record: ChangeRecord) -> None:
+        held = self.records[record.owner]
+        if record.revision <= len(held):
+            return  # a repeat (transient-local replay)
+        if record.revision != len(held) + 1:
+            self._fail(f"change record {record.revision} of {record.owner.value} arrived before {len(held) + 1}")
+            return
+        if record.exchange < self.next_k and record.revision > 1:
+            self._fail(f"change record {record.revision} of {record.owner.value} for exchange {record.exchange} "
+                       f"arrived after this node processed it")
+            return
+        held.append(record)
+        self.known.update(record.values)
+
+    def _on_record(self, msg: Any) -> None:
+        record = ChangeRecord.from_msg(msg)
+        if record is not None and record.owner is not self.ROLE:
+            self._store(record)
+            self.try_advance()
+
+    def _fail(self, message: str) -> None:
+        self.protocol_error = message
+        self.get_logger().error(message)  # type: ignore[no-untyped-call]
+
+    # ------------------------------------------------------------------ lockstep
+    def counts(self) -> tuple[int, int, int]:
+        return len(self.records[OWNERS[0]]), len(self.records[OWNERS[1]]), len(self.records[OWNERS[2]])
+
+    def _on_input(self, msg: Float64MultiArray) -> None:
+        data = tuple(msg.data)
+        self.inbox[int(data[0])] = data
+        self.try_advance()
+
+    def ready(self, revs: Sequence[int]) -> bool:
+        have = self.counts()
+        return all(h >= max(r, 1) for h, r in zip(have, revs, strict=True))
+
+    def enter_exchange(self, k: int) -> Parameters:
+        """Apply every record that takes effect at exchange ``k``; the parameters in force."""
+        if self.in_force is None:
+            base = Parameters().as_dict()
+            for o in OWNERS:
+                base.update(self.records[o][0].values)
+            self.in_force = Parameters.from_mapping(base)
+        changes: dict[str, float | int] = {}
+        for o in OWNERS:
+            for r in self.records[o][1:]:
+                if r.exchange == k:
+                    changes.update(r.values)
+        if changes:
+            self.in_force = self.in_force.replace(**changes)
+        return self.in_force
+
+    def try_advance(self) -> None:
+        while self.protocol_error is None and self.next_k in self.inbox:
+            data = self.inbox[self.next_k]
+            if not self.ready(revisions_of(data)):
+                return
+            del self.inbox[self.next_k]
+            k = self.next_k
+            self.enter_exchange(k)
+            self.process(k, data, self.counts())
+            self.last_done = k
+            self.next_k = k + 1
+
+    def stamp_of(self, t_s: float) -> Any:
+        sec = int(t_s // 1)
+        return Time(sec=sec, nanosec=min(999_999_999, round((t_s - sec) * 1e9)))
+
+
+class SystemExitError(Exception):
+    """A node cannot start (bad initial parameter); reported as one line."""
+
+
+def run_node(factory: Callable[[], TwinNode], args: list[str] | None = None) -> int:
+    """``main`` of a standalone node (``ros2 run lce_car_ros <node>``)."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # loopback unless the user chose
+    rclpy.init(args=args if args is not None else sys.argv)
+    try:
+        node = factory()
+    except SystemExitError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        try_shutdown()
+        return 2
+    except Exception as exc:  # rclpy raises its own types for bad overrides
+        print(f"error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        try_shutdown()
+        return 2
+    from lce_car_ros.nodes.sim import make_executor  # noqa: PLC0415 - sim imports the nodes
+
+    executor = make_executor(node.context)
+    executor.add_node(node)
+    try:
+        # spin_once in a loop: EventsExecutor.spin() ignores the context's shutdown here
+        while rclpy_ok(context=node.context):
+            executor.spin_once(timeout_sec=0.2)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        node.destroy_node()  # type: ignore[no-untyped-call]
+        try_shutdown()
+    return 0
+
+
+__all__ = ["ProtocolError", "TwinNode", "exchange_time", "float_array", "run_node"]

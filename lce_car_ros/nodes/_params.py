@@ -1,0 +1,154 @@
+"""ROS parameters of the twin: descriptors from the schema, validation, change records.
+
+Each schema parameter is declared on its owner node only, with a descriptor built from its
+:class:`~lce_car_ros.core.schema.ParameterSpec`. Changes go through the node's
+pre-set callback (an exact integer for a float parameter becomes a float), rclpy's
+descriptor checks (type, read-only, range) and the on-set callback (the schema's own
+validation, open bounds and cross-parameter rules included). An accepted change becomes a
+change record (rcl_interfaces/msg/ParameterEvent on /lce_car/parameter_changes) that names
+the exchange from which every node applies it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterEvent,
+    ParameterType,
+    ParameterValue,
+)
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rclpy.parameter import Parameter
+
+from lce_car_ros.core.errors import ParameterError
+from lce_car_ros.core.schema import Kind, Node, Parameters, ParameterSpec, owned_by, spec
+
+EXCHANGE_KEY = "lce_car.exchange"
+REVISION_KEY = "lce_car.revision"
+
+
+def descriptor(s: ParameterSpec) -> ParameterDescriptor:
+    """The ROS descriptor of one schema parameter (range, unit, read-only)."""
+    d = ParameterDescriptor()
+    d.name = s.name
+    d.description = f"{s.symbol} [{s.unit}] {s.description}"
+    d.additional_constraints = f"{s.allowed_text()}" + ("; read-only once the twin has started" if s.read_only else "")
+    d.read_only = s.read_only
+    # The on-set callback checks the type itself (with the schema's message); exact integers
+    # for float parameters are converted before by the pre-set callback.
+    d.dynamic_typing = True
+    if s.kind is Kind.INT:
+        d.type = ParameterType.PARAMETER_INTEGER
+        d.integer_range = [IntegerRange(from_value=int(s.allowed.low), to_value=int(s.allowed.high), step=1)]
+    else:
+        d.type = ParameterType.PARAMETER_DOUBLE
+        d.floating_point_range = [FloatingPointRange(from_value=float(s.allowed.low), to_value=float(s.allowed.high),
+                                                     step=0.0)]
+    return d
+
+
+def as_float_if_exact(parameters: list[Parameter]) -> list[Parameter]:
+    """Pre-set callback: an integer given for a float schema parameter becomes that float when
+    the conversion is exact; anything else is passed on unchanged (and refused later)."""
+    out = []
+    for p in parameters:
+        s = Parameters.SPECS.get(p.name)
+        if s is not None and s.kind is Kind.FLOAT and p.type_ == Parameter.Type.INTEGER:
+            value = p.value
+            if abs(value) < 2**1023 and int(float(value)) == value:
+                out.append(ros_parameter(p.name, float(value)))
+                continue
+        out.append(p)
+    return out
+
+
+def ros_parameter(name: str, value: object) -> Any:
+    """An rclpy Parameter (typed from ``value``); rclpy's constructor is untyped."""
+    return Parameter(name, value=value)  # type: ignore[no-untyped-call]
+
+
+def validate(changes: Mapping[str, object], known: Parameters) -> Parameters:
+    """The parameter set with ``changes`` over ``known``; :class:`ParameterError` if refused."""
+    checked = {name: spec(name).coerce(value) for name, value in changes.items()}
+    return Parameters.from_mapping(checked, base=known)
+
+
+def to_value_msg(value: float | int | bool) -> ParameterValue:
+    if isinstance(value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    if isinstance(value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+
+
+def from_value_msg(v: ParameterValue) -> object:
+    if v.type == ParameterType.PARAMETER_DOUBLE:
+        return v.double_value
+    if v.type == ParameterType.PARAMETER_INTEGER:
+        return v.integer_value
+    if v.type == ParameterType.PARAMETER_BOOL:
+        return v.bool_value
+    if v.type == ParameterType.PARAMETER_STRING:
+        return v.string_value
+    return None
+
+
+@dataclass(frozen=True)
+class ChangeRecord:
+    """One accepted change (or the start values) of one owner: applies from exchange ``exchange``."""
+
+    owner: Node
+    revision: int  # 1 = the start values, then 2, 3, ... per owner
+    exchange: int
+    values: tuple[tuple[str, float | int], ...]
+
+    def to_msg(self, stamp_s: float) -> ParameterEvent:
+        msg = ParameterEvent()
+        sec = math.floor(stamp_s)
+        msg.stamp.sec = int(sec)
+        msg.stamp.nanosec = min(999_999_999, round((stamp_s - sec) * 1e9))
+        msg.node = "/" + self.owner.value
+        msg.new_parameters = [
+            ParameterMsg(name=EXCHANGE_KEY, value=to_value_msg(self.exchange)),
+            ParameterMsg(name=REVISION_KEY, value=to_value_msg(self.revision)),
+        ]
+        msg.changed_parameters = [ParameterMsg(name=n, value=to_value_msg(v)) for n, v in self.values]
+        return msg
+
+    @classmethod
+    def from_msg(cls, msg: ParameterEvent) -> ChangeRecord | None:
+        """The record a message carries, or None if it is not one of the twin's."""
+        meta = {p.name: from_value_msg(p.value) for p in msg.new_parameters}
+        owner = next((n for n in Node if "/" + n.value == msg.node), None)
+        if owner is None or EXCHANGE_KEY not in meta or REVISION_KEY not in meta:
+            return None
+        values = []
+        for p in msg.changed_parameters:
+            v = from_value_msg(p.value)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                values.append((p.name, v))
+        revision, exchange = meta[REVISION_KEY], meta[EXCHANGE_KEY]
+        if not isinstance(revision, int) or not isinstance(exchange, int):
+            return None
+        return cls(owner, revision, exchange, tuple(values))
+
+
+def start_values(node: Node, parameters: Parameters) -> tuple[tuple[str, float | int], ...]:
+    return tuple((s.name, getattr(parameters, s.name)) for s in owned_by(node))
+
+
+def refusal(changes: Iterable[Parameter], known: Parameters) -> str | None:
+    """None if the changes are valid over ``known``, else the one-line reason."""
+    values = {p.name: p.value for p in changes if p.name in Parameters.SPECS}
+    try:
+        validate(values, known)
+    except ParameterError as exc:
+        return str(exc)
+    return None

@@ -1,0 +1,47 @@
+"""``light_source``: decides each tube's illumination over every exchange (coupling.LightRole).
+
+Input: /lce_car/wheel_step. Outputs: /lce_car/illumination_schedule (lockstep) and
+/lce_car/illumination. Owns limit_temperature, illumination_angle, ambient_temperature.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Any
+
+from lce_car_ros.core.coupling import LightRole, WheelStep
+from lce_car_ros.core.schema import Node
+from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._lockstep import TwinNode, float_array, run_node
+
+
+class LightSource(TwinNode):
+    ROLE = Node.LIGHT_SOURCE
+    INPUT = topics.WHEEL_STEP
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self.schedule_pub = self.create_publisher(
+            topics.SCHEDULE.message_class, topics.SCHEDULE.name, topics.SCHEDULE.qos())
+        self.illumination_pub = self.create_publisher(
+            topics.ILLUMINATION.message_class, topics.ILLUMINATION.name, topics.ILLUMINATION.qos())
+        self.role: LightRole | None = None
+
+    def process(self, k: int, data: tuple[float, ...], revs: tuple[int, int, int]) -> None:
+        assert self.in_force is not None
+        self._exchange_dt_s = data[5]
+        if self.role is None:
+            self.role = LightRole(self.in_force)
+        self.role.parameters = self.in_force
+        schedule = self.role.schedule(WheelStep(data), revs)
+        assert schedule.k == k
+        self.schedule_pub.publish(float_array(schedule.data))
+        self.illumination_pub.publish(float_array(LightRole.illumination(schedule)))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(LightSource, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

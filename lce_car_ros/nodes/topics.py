@@ -1,0 +1,124 @@
+"""Every topic the twin publishes: name, ROS type, Python class, QoS, publisher, payload.
+
+This tuple is the single list the nodes, the recorder (issue 4) and ``docs/twin.md`` read.
+SI on the wire (REP 103). Array topics (``std_msgs/Float64MultiArray``) have no header:
+their ``data`` starts with the exchange index ``k`` (an exact integer in a float64), then
+the sim time ``t_k = k Δ τ`` in seconds, then the payload described in :attr:`Topic.layout`.
+Stamped messages carry ``header.stamp = t_k`` (sim time). See docs/twin.md for details.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterEvent
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState, Temperature
+from std_msgs.msg import Float64MultiArray
+
+# Depth of every keep-last topic. The lockstep keeps at most two exchanges in flight between
+# the nodes, but a reader outside the lockstep (sim's monitor, the recorder) gets no flow
+# control: a reliable reader loses samples only once it falls more than DEPTH exchanges behind
+# (250 τ at Δ = 0.05; a depth of 100 did lose samples with four twins on two busy cores). A
+# late-joining reader gets the last DEPTH samples. Memory: ~60 MB per twin at this depth.
+DEPTH = 5000
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One published topic. ``depth`` None means KEEP_ALL history."""
+
+    name: str
+    type_name: str  # "pkg/msg/Type"
+    message_class: type
+    publisher: str  # node name
+    reliable: bool
+    depth: int | None
+    transient_local: bool
+    lockstep: bool  # an input some node waits for before it advances
+    layout: str  # payload, units, frames
+
+    def qos(self) -> QoSProfile:
+        """The QoS profile this topic is published (and subscribed) with."""
+        return QoSProfile(  # type: ignore[no-untyped-call]
+            history=HistoryPolicy.KEEP_ALL if self.depth is None else HistoryPolicy.KEEP_LAST,
+            depth=self.depth or 1,
+            reliability=ReliabilityPolicy.RELIABLE if self.reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if self.transient_local else DurabilityPolicy.VOLATILE,
+        )
+
+
+def _t(name: str, type_name: str, cls: type, publisher: str, layout: str, *, lockstep: bool = False,
+       depth: int | None = DEPTH) -> Topic:
+    return Topic(name, type_name, cls, publisher, True, depth, True, lockstep, layout)
+
+
+CLOCK = _t("/clock", "rosgraph_msgs/msg/Clock", Clock, "vehicle_odometry",
+           "sim time t_k = k Δ τ [s], once per exchange, before the exchange's other messages")
+JOINT_STATES = _t("/joint_states", "sensor_msgs/msg/JointState", JointState, "vehicle_odometry",
+                  "joint 'wheel': position θ [rad], velocity ω [rad/s], effort = rope torque M_F at t_k "
+                  "[N·m] from the previous exchange's torque law (empty at k = 0); header.frame_id 'base_link'")
+ODOMETRY = _t("/odom", "nav_msgs/msg/Odometry", Odometry, "vehicle_odometry",
+              "frame 'odom', child 'base_link': pose.position.x = R θ [m], twist.linear.x = v = R ω [m/s], "
+              "orientation identity; all else 0")
+WHEEL_STEP = _t("/lce_car/wheel_step", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "vehicle_odometry",
+                "lockstep carrier, see lce_car_ros.core.coupling.WheelStep: k, t_k [s], rev_L, rev_E, rev_V, "
+                "Δ [s], θ [rad], ω [rad/s], dω/dt [rad/s²], moving (0/1), direction (±1), W_drive, W_damping, "
+                "W_rolling [J], M_F at t_k [N·m] (NaN at k = 0), marks count m, then m marks × (offset from "
+                "t_{k-1} [s], kind (-1 piece boundary, 2 stop, 3 start), piece index, θ [rad], ω [rad/s], "
+                "W_drive, W_damping, W_rolling [J])",
+                lockstep=True)
+SCHEDULE = _t("/lce_car/illumination_schedule", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
+              "light_source",
+              "lockstep carrier, see coupling.Schedule: k, t_k [s], rev_L, rev_E, rev_V, Δ [s], n, T0 as a rise "
+              "[K], θ_k [rad], ω_k [rad/s], pieces P, then P × (duration [s], lit_0..lit_{n-1} as 0/1); the "
+              "durations sum to Δ",
+              lockstep=True)
+ILLUMINATION = _t("/lce_car/illumination", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "light_source",
+                  "k, t_k [s], then lit_i (1 = in the illumination zone at t_k, 0 = dark) for i = 0..n-1")
+TORQUE_LAW = _t("/lce_car/torque_law", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
+                "lockstep carrier, see coupling.TorqueLaw: k, t_k [s], rev_L, rev_E, rev_V, Δ [s], n, pieces P, "
+                "then P × (duration [s], C0, C1, S0, S1 [N·m], D0, D1, D2 [N·m·s], lit_0..lit_{n-1}, "
+                "T_0..T_{n-1} at the piece start [°C])",
+                lockstep=True)
+TEMPERATURE = _t("/lce_car/rope_temperature", "sensor_msgs/msg/Temperature", Temperature, "lce_engine",
+                 "one message per tube per exchange, header.frame_id 'tube_<i>' (i = 0..n-1), "
+                 "temperature [°C] at t_k, variance 0")
+WRENCH = _t("/lce_car/wrench", "geometry_msgs/msg/WrenchStamped", WrenchStamped, "lce_engine",
+            "frame 'base_link': torque.z = M_F, the ropes' torque on the wheel at t_k [N·m] (eq. 3); all else 0")
+TORQUES = _t("/lce_car/torques", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
+             "k, t_k [s], driving (gravity) torque [N·m], damping torque [N·m] (the part −β Σ(x_i+L0)² ω), "
+             "M_F = their sum [N·m], all at t_k")
+DISPLACEMENT = _t("/lce_car/ball_displacement", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
+                  "k, t_k [s], then x_i [m] for i = 0..n-1 (eq. 6)")
+ROPE_LENGTH = _t("/lce_car/rope_length", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
+                 "k, t_k [s], then L_i (1 − x̄_i) [m] for i = 0..n-1")
+ROPE_TENSION = _t("/lce_car/rope_tension", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
+                  "k, t_k [s], then F_i = k_s x_i [N] for i = 0..n-1")
+DIAGNOSTICS = _t("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray, "vehicle_odometry",
+                 "one status 'lce_car/twin' every exchange k with k mod diagnostics_every == 0 and at the end: "
+                 "exchange, sim_time_s, revisions, theta_rad, omega_rad_s, moving; sim-derived only (deterministic)")
+PARAMETER_CHANGES = _t("/lce_car/parameter_changes", "rcl_interfaces/msg/ParameterEvent", ParameterEvent,
+                       "light_source, lce_engine, vehicle_odometry",
+                       "one record per accepted change (and one with every owned value at start): node = owner, "
+                       "stamp = sim time t_j of the exchange j from which it applies, changed_parameters = the "
+                       "new values (schema names); new_parameters holds 'lce_car.exchange' (int j) and "
+                       "'lce_car.revision' (int, per owner, 1 = the start values)",
+                       lockstep=True, depth=None)
+
+TOPICS: tuple[Topic, ...] = (
+    CLOCK, JOINT_STATES, ODOMETRY, WHEEL_STEP, SCHEDULE, ILLUMINATION, TORQUE_LAW, TEMPERATURE,
+    WRENCH, TORQUES, DISPLACEMENT, ROPE_LENGTH, ROPE_TENSION, DIAGNOSTICS, PARAMETER_CHANGES,
+)
+
+
+def topic(name: str) -> Topic:
+    """The :class:`Topic` called ``name``; KeyError if the twin does not publish it."""
+    for t in TOPICS:
+        if t.name == name:
+            return t
+    raise KeyError(name)

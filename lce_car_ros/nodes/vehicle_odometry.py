@@ -1,0 +1,253 @@
+"""``vehicle_odometry``: integrates the wheel through each exchange's torque law; owns sim time.
+
+Input: /lce_car/torque_law. Outputs: /lce_car/wheel_step (lockstep), /clock, /joint_states,
+/odom, /diagnostics. Owns the wheel's parameters and the run controls:
+
+* ``exchange_dt`` (τ, read-only): the communication step Δ;
+* ``substep`` (τ, read-only): the RK4 substep target inside a law piece;
+* ``duration`` (τ, read-only, 0 = run until stopped): the last wheel step is t = duration;
+* ``rtf`` (≥ 0, 0 = as fast as possible): pace sim time at rtf × wall time (of τ in seconds);
+* ``paused`` (bool): hold the next wheel step; ``~/step_once`` (std_srvs/srv/Trigger)
+  releases one step while paused;
+* ``diagnostics_every`` (exchanges, 0 = once per τ).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from rclpy.clock import Clock, ClockType  # type: ignore[attr-defined]
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from lce_car_ros.core.coupling import DEFAULT_EXCHANGE_DT, DEFAULT_SUBSTEP, OdometryRole, TorqueLaw, WheelStep
+from lce_car_ros.core.schema import Node, Parameters
+from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._lockstep import TwinNode, float_array, run_node
+
+CONTROLS = ("exchange_dt", "substep", "duration", "rtf", "paused", "diagnostics_every")
+
+
+def _float_descriptor(description: str, low: float, high: float, *, read_only: bool) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        description=description, type=ParameterType.PARAMETER_DOUBLE, read_only=read_only,
+        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
+    )
+
+
+class VehicleOdometry(TwinNode):
+    ROLE = Node.VEHICLE_ODOMETRY
+    INPUT = topics.TORQUE_LAW
+
+    def declare_controls(self) -> None:
+        self.declare_parameter("exchange_dt", DEFAULT_EXCHANGE_DT, _float_descriptor(
+            "Δ [τ] communication step of the lockstep (run setting, not physics)", 1e-4, 10.0, read_only=True))
+        self.declare_parameter("substep", DEFAULT_SUBSTEP, _float_descriptor(
+            "[τ] RK4 substep target inside each torque-law piece", 1e-6, 1.0, read_only=True))
+        self.declare_parameter("duration", 0.0, _float_descriptor(
+            "[τ] sim time of the last wheel step; 0 = run until stopped", 0.0, 1e9, read_only=True))
+        self.declare_parameter("rtf", 0.0, _float_descriptor(
+            "real-time factor: sim seconds per wall second; 0 = as fast as possible", 0.0, 1e6, read_only=False))
+        self.declare_parameter("paused", False, ParameterDescriptor(
+            description="hold the twin before the next wheel step (~/step_once releases one)",
+            type=ParameterType.PARAMETER_BOOL))
+        self.declare_parameter("diagnostics_every", 0, ParameterDescriptor(
+            description="publish /diagnostics every this many exchanges; 0 = once per τ",
+            type=ParameterType.PARAMETER_INTEGER,
+            integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)]))
+
+    def validate_controls(self, changes: list[Parameter]) -> str | None:
+        for p in changes:
+            if p.name == "rtf" and not (isinstance(p.value, float) and math.isfinite(p.value) and p.value >= 0):
+                return f"parameter 'rtf': got {p.value!r}; allowed: a finite number >= 0"
+        return None
+
+    def apply_controls(self, changes: list[Parameter]) -> None:
+        for p in changes:
+            if p.name == "rtf":
+                self.rtf = float(p.value)
+                self._rebase_pacing()
+            elif p.name == "paused":
+                self.paused = bool(p.value)
+                self._rebase_pacing()
+            elif p.name == "diagnostics_every":
+                self.diagnostics_every = self._every(int(p.value))
+        self._pump()
+
+    def __init__(self, **kwargs: Any) -> None:
+        self.outbox: list[tuple[WheelStep, Parameters]] = []
+        self.started = False
+        self.finished = False
+        super().__init__(**kwargs)
+        get = self.get_parameter
+        self.exchange_dt = float(get("exchange_dt").value)
+        self.substep = float(get("substep").value)
+        self.duration = float(get("duration").value)
+        self.rtf = float(get("rtf").value)
+        self.paused = bool(get("paused").value)
+        self.diagnostics_every = self._every(int(get("diagnostics_every").value))
+        self.last_exchange = round(self.duration / self.exchange_dt) if self.duration > 0 else None
+        self.credits = 0
+        self._pace_origin: tuple[float, float] | None = None  # (wall s, sim s) of the pacing origin
+        self._timer: Any = None
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.role: OdometryRole | None = None
+        qos = {t.name: t for t in (topics.WHEEL_STEP, topics.CLOCK, topics.JOINT_STATES, topics.ODOMETRY,
+                                   topics.DIAGNOSTICS)}
+        self.pubs = {name: self.create_publisher(t.message_class, name, t.qos()) for name, t in qos.items()}
+        self.create_service(Trigger, "~/step_once", self._step_once)
+        self.try_advance()
+
+    def exchange_dt_s(self) -> float | None:
+        tau = self.known.get("time_scale")
+        return None if not hasattr(self, "exchange_dt") else self.exchange_dt * float(tau or 0.1)
+
+    def _every(self, value: int) -> int:
+        return value if value > 0 else max(1, round(1.0 / self.exchange_dt))
+
+    # ------------------------------------------------------------------ lockstep
+    def try_advance(self) -> None:
+        if not hasattr(self, "pubs"):
+            return  # still constructing
+        if not self.started:
+            if not self.ready((1, 1, 1)):
+                return
+            params = self.enter_exchange(0)
+            self.role = OdometryRole(params, self.exchange_dt, self.substep)
+            self.started = True
+            self._queue(self.role.step_message(0, self.counts()), params)
+        super().try_advance()
+
+    def process(self, k: int, data: tuple[float, ...], revs: tuple[int, int, int]) -> None:
+        assert self.role is not None
+        assert self.in_force is not None
+        if self.last_exchange is not None and k >= self.last_exchange:
+            return
+        self.role.parameters = self.in_force
+        self._queue(self.role.advance(TorqueLaw(data), revs), self.in_force)
+
+    # ------------------------------------------------------------------ release and pacing
+    def _queue(self, step: WheelStep, params: Parameters) -> None:
+        self.outbox.append((step, params))
+        self._pump()
+
+    def _rebase_pacing(self) -> None:
+        self._pace_origin = None
+
+    def _due(self, step: WheelStep) -> float:
+        """Wall seconds until ``step`` may be published (≤ 0: now)."""
+        if self.rtf <= 0.0:
+            return 0.0
+        now = time.monotonic()
+        sim_s = step.data[1]
+        if self._pace_origin is None:
+            self._pace_origin = (now, sim_s)
+        wall0, sim0 = self._pace_origin
+        return wall0 + (sim_s - sim0) / self.rtf - now
+
+    def _pump(self) -> None:
+        while self.outbox:
+            if self.paused and self.credits <= 0:
+                return
+            step, params = self.outbox[0]
+            wait = self._due(step)
+            if wait > 0.0:
+                self._arm(wait)
+                return
+            self.outbox.pop(0)
+            if self.paused:
+                self.credits -= 1
+            self._publish(step, params)
+
+    def _arm(self, wait: float) -> None:
+        if self._timer is not None:
+            return
+
+        def fire() -> None:
+            if self._timer is not None:
+                self._timer.cancel()
+                self.destroy_timer(self._timer)
+                self._timer = None
+            self._pump()
+
+        self._timer = self.create_timer(max(wait, 1e-4), fire, clock=self._steady)
+
+    def _step_once(self, _request: Any, response: Any) -> Any:
+        if not self.paused:
+            response.success = False
+            response.message = "not paused: set the parameter 'paused' to true first"
+            return response
+        self.credits += 1
+        before = len(self.outbox)
+        self._pump()
+        response.success = True
+        released = len(self.outbox) < before
+        response.message = "released one wheel step" if released else "the next wheel step goes out when computed"
+        return response
+
+    def _publish(self, step: WheelStep, params: Parameters) -> None:
+        d = step.data
+        k = step.k
+        stamp = self.stamp_of(d[1])
+        clock = ClockMsg()
+        clock.clock = stamp
+        self.pubs[topics.CLOCK.name].publish(clock)
+        joint = JointState()
+        joint.header.stamp = stamp
+        joint.header.frame_id = "base_link"
+        joint.name = ["wheel"]
+        joint.position = [d[6]]
+        joint.velocity = [d[7]]
+        joint.effort = [] if math.isnan(d[14]) else [d[14]]
+        self.pubs[topics.JOINT_STATES.name].publish(joint)
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = "odom"
+        odom.child_frame_id = "base_link"
+        radius_m = params.wheel_radius * params.length_scale
+        odom.pose.pose.position.x = radius_m * d[6]
+        odom.pose.pose.orientation.w = 1.0
+        odom.twist.twist.linear.x = radius_m * d[7]
+        self.pubs[topics.ODOMETRY.name].publish(odom)
+        self.pubs[topics.WHEEL_STEP.name].publish(float_array(d))
+        final = self.last_exchange is not None and k >= self.last_exchange
+        if k % self.diagnostics_every == 0 or final:
+            self._diagnostics(step, final)
+        if final:
+            self.finished = True
+
+    def _diagnostics(self, step: WheelStep, final: bool) -> None:
+        d = step.data
+        status = DiagnosticStatus()
+        status.level = DiagnosticStatus.OK
+        status.name = "lce_car/twin"
+        status.hardware_id = "vehicle_odometry"
+        status.message = "finished" if final else ("moving" if d[9] else "at rest")
+        status.values = [
+            KeyValue(key="exchange", value=str(step.k)),
+            KeyValue(key="sim_time_s", value=repr(d[1])),
+            KeyValue(key="revisions", value=",".join(str(int(v)) for v in d[2:5])),
+            KeyValue(key="theta_rad", value=repr(d[6])),
+            KeyValue(key="omega_rad_s", value=repr(d[7])),
+            KeyValue(key="moving", value=str(bool(d[9]))),
+        ]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.stamp_of(d[1])
+        msg.status = [status]
+        self.pubs[topics.DIAGNOSTICS.name].publish(msg)
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(VehicleOdometry, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
