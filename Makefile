@@ -20,7 +20,7 @@ install: $(DEPS_STAMP)
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-input --no-deps --no-build-isolation --force-reinstall .
 
 run: install
-	$(VENV)/bin/lce-car simulate
+	$(VENV)/bin/lce-car sim
 
 test: install
 	bash scripts/check.sh
