@@ -47,8 +47,9 @@ def test_net_work_equals_rolling_work_on_the_limit_cycle() -> None:
         (s,) = run([base.replace(mass_ratio=m, ball_offset=offset)])
         assert s.net_work == pytest.approx(0.236, rel=2e-3)
         assert cal.net_work_claim(s).agrees
-    (s,) = run([base])
-    assert s.net_work == pytest.approx(0.2 * math.pi, rel=2e-3)
+    # the defaults settle more slowly (heavier wheel): a longer run for their limit cycle
+    (s,) = default_runner(RunSettings(t_end=1000.0, dt=2e-3, sample_dt=1.0))([base])
+    assert s.net_work == pytest.approx(2 * base.gravity * base.rolling_resistance * base.mass_ratio * math.pi, rel=2e-3)
     assert not cal.net_work_claim(s).agrees
 
 
