@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from lce_car_ros.core.errors import ParameterError
-from lce_car_ros.core.model import TWO_PI, FloatArray
+from lce_car_ros.core.model import TWO_PI, FloatArray, hermite_stop
 from lce_car_ros.core.schema import Node, Parameters
 from lce_car_ros.core.solvers.base import EventKind, Trajectory
 from lce_car_ros.core.units import Scales
@@ -431,33 +431,6 @@ def _rates(theta: float, omega: float, u: float, law: FloatArray, inertia: float
 
 
 @njit(cache=True)
-def _hermite_stop(theta0: float, omega0: float, theta1: float, omega1: float, h: float) -> tuple[float, float]:
-    s = omega0 / (omega0 - omega1) if omega0 != omega1 else 1.0
-    a = 6.0 * (theta0 - theta1) + 3.0 * h * (omega0 + omega1)
-    b = 6.0 * (theta1 - theta0) - h * (4.0 * omega0 + 2.0 * omega1)
-    c = h * omega0
-    for _ in range(4):
-        f = (a * s + b) * s + c
-        df = 2.0 * a * s + b
-        if df == 0.0:
-            break
-        step = f / df
-        s -= step
-        if abs(step) < 1e-15:
-            break
-    s = min(1.0, max(0.0, s))
-    s2 = s * s
-    s3 = s2 * s
-    theta = (
-        (2 * s3 - 3 * s2 + 1) * theta0
-        + (s3 - 2 * s2 + s) * h * omega0
-        + (-2 * s3 + 3 * s2) * theta1
-        + (s3 - s2) * h * omega1
-    )
-    return s, theta
-
-
-@njit(cache=True)
 def integrate_wheel(
     law: FloatArray, state: FloatArray, inertia: float, stiction: float, substep: float
 ) -> tuple[FloatArray, FloatArray]:
@@ -518,7 +491,7 @@ def integrate_wheel(
                 ddm = h / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3])
                 dr = h / 6.0 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4])
                 if direction * omega_new <= 0.0:
-                    frac, theta_stop = _hermite_stop(theta, omega, theta_new, omega_new, h)
+                    frac, theta_stop = hermite_stop(theta, omega, theta_new, omega_new, h)
                     theta = theta_stop
                     omega = 0.0
                     wd += frac * dd

@@ -184,3 +184,32 @@ def breakaway_delay(
         return math.inf
     decay = (math.copysign(threshold, a) - a) / b  # e^(−s) at breakaway, in (0, 1)
     return -math.log(decay) if 0.0 < decay < 1.0 else math.inf
+
+
+@njit(cache=True)
+def hermite_stop(theta0: float, omega0: float, theta1: float, omega1: float, h: float) -> tuple[float, float]:
+    """Where a step of length h from (θ0, ω0) to (θ1, ω1) stops: the fraction s ∈ [0, 1] at which
+    the cubic Hermite θ(s) has zero slope, and θ there."""
+    s = omega0 / (omega0 - omega1) if omega0 != omega1 else 1.0
+    a = 6.0 * (theta0 - theta1) + 3.0 * h * (omega0 + omega1)
+    b = 6.0 * (theta1 - theta0) - h * (4.0 * omega0 + 2.0 * omega1)
+    c = h * omega0
+    for _ in range(4):  # Newton on dθ/ds = a s² + b s + c
+        f = (a * s + b) * s + c
+        df = 2.0 * a * s + b
+        if df == 0.0:
+            break
+        step = f / df
+        s -= step
+        if abs(step) < 1e-15:
+            break
+    s = min(1.0, max(0.0, s))
+    s2 = s * s
+    s3 = s2 * s
+    theta = (
+        (2 * s3 - 3 * s2 + 1) * theta0
+        + (s3 - 2 * s2 + s) * h * omega0
+        + (-2 * s3 + 3 * s2) * theta1
+        + (s3 - s2) * h * omega1
+    )
+    return s, theta

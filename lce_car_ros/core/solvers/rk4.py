@@ -33,6 +33,7 @@ from lce_car_ros.core.model import (
     TWO_PI,
     FloatArray,
     damping_coefficient,
+    hermite_stop,
     pack,
     phased_gravity_torque,
     sliding_rates,
@@ -57,34 +58,6 @@ def _crossing_fraction(psi_now: float, dtheta: float, zone_angle: float) -> floa
         if dtheta != 0.0 and 0.0 <= back / dtheta <= 1.0:
             return 1.0 - back / dtheta
     return 1.0
-
-
-@njit(cache=True)
-def _hermite_root(theta0: float, omega0: float, theta1: float, omega1: float, h: float) -> tuple[float, float]:
-    """Fraction s ∈ [0, 1] where the cubic Hermite θ(s) has zero slope, and θ there."""
-    s = omega0 / (omega0 - omega1) if omega0 != omega1 else 1.0
-    a = 6.0 * (theta0 - theta1) + 3.0 * h * (omega0 + omega1)
-    b = 6.0 * (theta1 - theta0) - h * (4.0 * omega0 + 2.0 * omega1)
-    c = h * omega0
-    for _ in range(4):  # Newton on dθ/ds = a s² + b s + c
-        f = (a * s + b) * s + c
-        df = 2.0 * a * s + b
-        if df == 0.0:
-            break
-        step = f / df
-        s -= step
-        if abs(step) < 1e-15:
-            break
-    s = min(1.0, max(0.0, s))
-    s2 = s * s
-    s3 = s2 * s
-    theta = (
-        (2 * s3 - 3 * s2 + 1) * theta0
-        + (s3 - 2 * s2 + s) * h * omega0
-        + (-2 * s3 + 3 * s2) * theta1
-        + (s3 - s2) * h * omega1
-    )
-    return s, theta
 
 
 # Scalar state carried across _advance calls (indices into ``carry_f`` / ``carry_i``).
@@ -223,7 +196,7 @@ def _advance(
             d_damp = sixth_h * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
             d_roll = sixth_h * (r1 + 2.0 * r2 + 2.0 * r3 + r4)
             if direction * omega_new <= 0.0:
-                frac, theta_stop = _hermite_root(theta, omega, theta_new, omega_new, h)
+                frac, theta_stop = hermite_stop(theta, omega, theta_new, omega_new, h)
                 theta = theta_stop
                 omega = 0.0
                 w_drive += frac * d_drive
