@@ -40,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    return dispatch(argv, build_parser)
+    return dispatch(sim_cli.ros_args_last(sys.argv[1:] if argv is None else argv), build_parser)
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 from lce_car_ros.cli._common import UsageError, add_parameter_options, print_json
@@ -42,6 +43,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="arguments for rclpy (e.g. --params-file config/default.yaml)")
     p.set_defaults(handler=run)
+
+
+def ros_args_last(argv: Sequence[str]) -> list[str]:
+    """Move a ``--ros-args ... [--]`` block to the end of ``argv`` (ROS 2's convention: ``--``
+    ends the ROS arguments), so ``sim --ros-args -p x:=1 -- --duration 5`` parses."""
+    argv = list(argv)
+    if "--ros-args" not in argv:
+        return argv
+    start = argv.index("--ros-args")
+    end = argv.index("--", start) if "--" in argv[start:] else len(argv)
+    block = argv[start + 1 : end]
+    return argv[:start] + argv[end + 1 :] + ["--ros-args", *block]
 
 
 def _finite(name: str, value: float, low: float, high: float, *, low_open: bool = True) -> float:
@@ -126,7 +139,15 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = run_twin(config, on_status=status)
-    except (TimeoutError, RuntimeError) as exc:
+    except RuntimeError as exc:
+        if type(exc).__name__ != "UnknownROSArgsError":  # rclpy's, raised by rclpy.init
+            raise LceCarError(str(exc)) from None
+        raise UsageError(
+            f"--ros-args: unknown ROS arguments {exc}; allowed: ROS 2 arguments (--params-file FILE, "
+            "-p NAME:=VALUE, --log-level LEVEL, ...); put sim options before --ros-args or end the ROS "
+            "arguments with --"
+        ) from None
+    except TimeoutError as exc:
         raise LceCarError(str(exc)) from None
     s = result.summary
     payload = {

@@ -77,7 +77,7 @@ class TwinNode(RosNode):
                 raise SystemExitError(str(exc)) from None
         self.known: dict[str, float | int] = {**Parameters().as_dict(), **own}
         self.declare_controls()
-        self.add_pre_set_parameters_callback(as_float_if_exact)
+        self.add_pre_set_parameters_callback(self._exact_ints_as_floats)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
         self.change_pub = self.create_publisher(
@@ -90,6 +90,14 @@ class TwinNode(RosNode):
         if self.INPUT is not None:
             self.create_subscription(self.INPUT.message_class, self.INPUT.name, self._on_input, self.INPUT.qos())
         self._publish_record(ChangeRecord(self.ROLE, 1, 0, start_values(self.ROLE, self._known_parameters())))
+
+    def _exact_ints_as_floats(self, parameters: list[Parameter]) -> list[Parameter]:
+        """`ros2 param set /node rtf 2`: an exact integer for any double parameter of this node."""
+        doubles = {
+            p.name for p in parameters
+            if self.has_parameter(p.name) and self.get_parameter(p.name).type_ == Parameter.Type.DOUBLE
+        }
+        return as_float_if_exact(parameters, doubles)
 
     # ------------------------------------------------------------------ hooks for subclasses
     def declare_controls(self) -> None:

@@ -12,7 +12,7 @@ the exchange from which every node applies it.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Set
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,13 +54,15 @@ def descriptor(s: ParameterSpec) -> ParameterDescriptor:
     return d
 
 
-def as_float_if_exact(parameters: list[Parameter]) -> list[Parameter]:
-    """Pre-set callback: an integer given for a float schema parameter becomes that float when
-    the conversion is exact; anything else is passed on unchanged (and refused later)."""
+def as_float_if_exact(parameters: list[Parameter], float_names: Set[str] = frozenset()) -> list[Parameter]:
+    """Pre-set callback: an integer given for a float parameter (a float schema parameter, or
+    one named in ``float_names``) becomes that float when the conversion is exact; anything
+    else is passed on unchanged (and refused later)."""
     out = []
     for p in parameters:
         s = Parameters.SPECS.get(p.name)
-        if s is not None and s.kind is Kind.FLOAT and p.type_ == Parameter.Type.INTEGER:
+        is_float = p.name in float_names or (s is not None and s.kind is Kind.FLOAT)
+        if is_float and p.type_ == Parameter.Type.INTEGER:
             value = p.value
             if abs(value) < 2**1023 and int(float(value)) == value:
                 out.append(ros_parameter(p.name, float(value)))
