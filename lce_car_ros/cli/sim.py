@@ -123,14 +123,15 @@ def run(args: argparse.Namespace) -> int:
         print("lce-car sim: note: the recorder is not available; running without recording", file=sys.stderr)
         bag = None
     config = SimConfig(parameters=parameters, duration=duration, exchange_dt=exchange_dt, rtf=rtf,
-                       processes=args.processes, bag=bag, ros_args=tuple(args.ros_args), quiet=args.quiet)
+                       processes=args.processes, bag=bag, ros_args=tuple(args.ros_args), quiet=args.quiet,
+                       keep_arrays=False)
 
     def status(result: TwinResult, wall: float) -> None:
         if args.quiet:
             return
-        rows = result.builder.rows if result.builder else []
-        if len(rows) < 2:
+        if result.builder is None or len(result.builder.rows) < 2:
             return
+        rows = result.builder.rows
         t, theta = rows[-1][0], rows[-1][1]
         v = parameters.wheel_radius * (theta - rows[0][1]) / t if t > 0 else math.nan
         pattern = summarize(result.builder.trajectory()).pattern.value if result.builder else "-"

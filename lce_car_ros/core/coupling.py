@@ -24,6 +24,7 @@ docs/twin.md.
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -602,6 +603,38 @@ class OdometryRole:
 
 
 # --------------------------------------------------------------------------- records → Trajectory
+class RowStore:
+    """Append-only rows of floats packed in one float64 buffer: 8 bytes a value instead of a
+    Python float object each, so a long twin run's trajectory stays small in memory."""
+
+    def __init__(self) -> None:
+        self._data = array("d")
+        self.width = 0
+        self._count = 0
+
+    def append(self, row: Sequence[float]) -> None:
+        if self._count == 0:
+            self.width = len(row)
+        elif len(row) != self.width:
+            raise ValueError(f"row of {len(row)} values; allowed: {self.width}")
+        self._data.extend(row)
+        self._count += 1
+
+    def __len__(self) -> int:
+        return self._count
+
+    def __getitem__(self, index: int) -> tuple[float, ...]:
+        i = range(self._count)[index]
+        return tuple(self._data[i * self.width : (i + 1) * self.width])
+
+    def as_array(self, width: int) -> FloatArray:
+        """Shape (len, width); a copy."""
+        if self._count == 0:
+            return np.empty((0, width))
+        out: FloatArray = np.frombuffer(self._data, dtype=np.float64).reshape(-1, self.width).copy()
+        return out
+
+
 @dataclass
 class TrajectoryBuilder:
     """Assembles a core :class:`Trajectory` from the twin's arrays (wheel steps, schedules,
@@ -609,7 +642,7 @@ class TrajectoryBuilder:
     ``lce-car sim`` and by :class:`CoupledRun`, so both summarise the same numbers."""
 
     parameters: Parameters
-    rows: list[list[float]] = field(default_factory=list)
+    rows: RowStore = field(default_factory=RowStore)
     events: list[list[float]] = field(default_factory=list)
     steps: dict[int, WheelStep] = field(default_factory=dict)
     laws: dict[int, TorqueLaw] = field(default_factory=dict)
@@ -682,7 +715,7 @@ class TrajectoryBuilder:
 
     def trajectory(self) -> Trajectory:
         n = self.parameters.tube_count
-        samples = np.array(self.rows, dtype=np.float64).reshape(-1, 6 + n)
+        samples = self.rows.as_array(6 + n)
         events = np.array(self.events, dtype=np.float64).reshape(-1, 8 + n)
         moving = bool(samples[-1, 2] != 0.0) if samples.shape[0] else True
         return Trajectory(

@@ -41,6 +41,7 @@ from lce_car_ros.nodes._params import (
     ros_parameter,
     start_values,
 )
+from lce_car_ros.nodes._peers import PeerWatch
 
 
 class ProtocolError(RuntimeError):
@@ -90,6 +91,7 @@ class TwinNode(RosNode):
         if self.INPUT is not None:
             self.create_subscription(self.INPUT.message_class, self.INPUT.name, self._on_input, self.INPUT.qos())
         self._publish_record(ChangeRecord(self.ROLE, 1, 0, start_values(self.ROLE, self._known_parameters())))
+        self.peer_watch = PeerWatch(self, lambda: self.next_k)  # names a missing peer (docs/faults.md)
 
     def _exact_ints_as_floats(self, parameters: list[Parameter]) -> list[Parameter]:
         """`ros2 param set /node rtf 2`: an exact integer for any double parameter of this node."""

@@ -55,6 +55,7 @@ PARAMETERS_KEY = "lce_car_ros.parameters"
 RUN_KEY = "lce_car_ros.run"
 TOPICS_KEY = "lce_car_ros.topics"
 WHEEL_STEP_TOPIC = "/lce_car/wheel_step"
+CHANGES_TOPIC = "/lce_car/parameter_changes"
 
 
 def default_bag_directory(root: str | Path = "runs") -> Path:
@@ -163,14 +164,18 @@ class RecorderNode(Node):
         self.topics = tuple(topics)
         self._stamped: dict[str, str] = {}
         self._recorded_subs: dict[str, Any] = {}
+        self._callbacks: dict[str, Callable[[bytes], None]] = {}
+        self._start_records: list[bytes] = []
+        self._start_expected = next((expected_publishers(t) for t in topics if t.name == CHANGES_TOPIC), 0)
         for t in self.topics:
             self.writer.add_topic(TopicSpec(t.name, t.type_name, (qos_record(t.qos()),)))
             self._stamped[t.name] = (
                 "stamp" if schemas.first_field_is_stamp(t.type_name)
                 else "array" if t.type_name == "std_msgs/msg/Float64MultiArray" else "clock"
             )
+            self._callbacks[t.name] = self._callback_for(t.name)
             self._recorded_subs[t.name] = self.create_subscription(
-                t.message_class, t.name, self._callback_for(t.name), reader_qos(t.qos()), raw=True
+                t.message_class, t.name, self._callbacks[t.name], reader_qos(t.qos()), raw=True
             )
         # Wall-clock timer: flushes during quiet periods too (the writer also checks on each write).
         self._flush_timer = self.create_timer(0.05, self._flush_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -188,7 +193,12 @@ class RecorderNode(Node):
                 log_time = max(self.get_clock().now().nanoseconds, 0)
             with self._lock:
                 if not self.closed:
-                    self.writer.write(topic, data, log_time)
+                    if topic == CHANGES_TOPIC and log_time == 0:
+                        self._hold_start_record(data)
+                    else:
+                        if topic == CHANGES_TOPIC:
+                            self._write_start_records()  # a later record: keep the start ones first
+                        self.writer.write(topic, data, log_time)
             if self.on_message is not None:
                 self.on_message(topic, log_time, data)
 
@@ -214,10 +224,23 @@ class RecorderNode(Node):
         with self._lock:
             return self.writer.message_counts
 
+    def _hold_start_record(self, data: bytes) -> None:
+        """The owners' start records (all at sim time 0) arrive in an order scheduling decides;
+        hold them until all are in and write them sorted, so the same run gives the same bag."""
+        self._start_records.append(bytes(data))
+        if len(self._start_records) >= self._start_expected:
+            self._write_start_records()
+
+    def _write_start_records(self) -> None:
+        for record in sorted(self._start_records):
+            self.writer.write(CHANGES_TOPIC, record, 0)
+        self._start_records = []
+
     def close(self) -> Path:
         """Finish the bag (idempotent); returns its directory."""
         with self._lock:
             if not self.closed:
+                self._write_start_records()
                 self.closed = True
                 self.writer.close()
         return self.directory
@@ -249,14 +272,15 @@ class SimRecorder:
     ``node`` is None for the sim's executor. ``ready()`` is True once every subscription has
     matched all publishers of its topic; the twin stays paused until then, and since every
     twin topic is reliable and transient-local, nothing published after that is missed.
-    ``close()`` first waits until the last exchange's wheel step is in and the topics have
-    been quiet for ``quiet_s``, or (an interrupted run) quiet for 1 s, at most
-    ``drain_timeout_s`` in all; then it closes the bag.
+    ``close()`` first waits until every topic has reached what :meth:`expect` announced (the
+    sim calls it with the last exchange its monitor took; without it: the last exchange's
+    wheel step, or for an interrupted run 1 s of quiet) and the topics have been quiet for
+    ``quiet_s``, at most ``drain_timeout_s`` in all; then it closes the bag.
     """
 
     node: Any = None
 
-    def __init__(self, bag: Path, config: Any, *, quiet_s: float = 0.3, drain_timeout_s: float = 10.0) -> None:
+    def __init__(self, bag: Path, config: Any, *, quiet_s: float = 0.3, drain_timeout_s: float = 20.0) -> None:
         self._quiet_s = quiet_s
         self._drain_timeout_s = drain_timeout_s
         self._last_k = int(config.exchanges) if getattr(config, "duration", 0) > 0 else None
@@ -276,6 +300,9 @@ class SimRecorder:
         self.directory = self.recorder.directory
         self._last_message = time.monotonic()
         self._max_wheel_k = -1
+        self._latest: dict[str, int] = {}  # topic -> largest log time recorded [ns]
+        self._exchange_ns = float(config.exchange_dt) * float(config.parameters.time_scale) * 1e9
+        self._expected: dict[str, int] | None = None  # topic -> log time it must reach before close
         self.recorder.on_message = self._seen
         self._executor = _make_executor(self._context)
         self._executor.add_node(self.recorder)
@@ -284,8 +311,9 @@ class SimRecorder:
         self._thread.start()
 
     def _seen(self, topic: str, log_time: int, data: bytes) -> None:
-        del log_time
         self._last_message = time.monotonic()
+        if log_time > self._latest.get(topic, -1):
+            self._latest[topic] = log_time
         if topic == WHEEL_STEP_TOPIC:
             values = float64_array(data)
             if values is None:
@@ -303,12 +331,37 @@ class SimRecorder:
     def ready(self) -> bool:
         return self.recorder.matched()
 
+    @property
+    def recorded_k(self) -> int:
+        """The largest exchange k whose wheel step is in the bag (-1 before the first); ``sim``
+        holds a composed twin while it runs more than a few exchanges ahead of this."""
+        return self._max_wheel_k
+
+    def expect(self, last_k: int) -> None:
+        """The sim's monitor took wheel steps up to ``last_k``: before closing, wait (at most
+        ``drain_timeout_s``) until every per-exchange topic has reached it (the odometry's
+        topics k = last_k, the light's and engine's last_k − 1, published before that wheel
+        step). A reliable reader that lost a sample stalls until the writer resends it, after
+        its next heartbeat (seconds); closing after 1 s of quiet then cut those topics short
+        (test/faults/test_load.py: 7 topics stopped at k = 103 of 400 under load)."""
+        odometry = {"/clock", "/joint_states", "/odom", WHEEL_STEP_TOPIC}
+        skip = {CHANGES_TOPIC, "/diagnostics"}
+        self._expected = {
+            t.name: round((last_k - (0.5 if t.name in odometry else 1.5)) * self._exchange_ns)  # ± rounding
+            for t in self.recorder.topics if t.name not in skip
+        }
+
+    def _caught_up(self) -> bool:
+        if self._expected is not None:
+            return all(self._latest.get(t, -1) >= n for t, n in self._expected.items())
+        return self._last_k is None or self._max_wheel_k >= self._last_k
+
     def close(self) -> None:
         deadline = time.monotonic() + self._drain_timeout_s
         while time.monotonic() < deadline:
-            caught_up = self._last_k is None or self._max_wheel_k >= self._last_k
+            caught_up = self._caught_up()
             quiet = time.monotonic() - self._last_message
-            if (caught_up and quiet >= self._quiet_s) or quiet >= 1.0:  # 1 s: an interrupted run
+            if (caught_up and quiet >= self._quiet_s) or (self._expected is None and quiet >= 1.0):
                 break
             time.sleep(0.02)
         self._stop.set()
@@ -338,6 +391,32 @@ def install() -> None:
     sim.register_recorder(SimRecorder)
 
 
+def drain(node: RecorderNode, passes: int = 3, limit_s: float = 10.0) -> int:
+    """Record what the DDS readers already hold before closing on SIGINT/SIGTERM; the count.
+
+    Takes from every subscription directly (the executor no longer spins), each until it is
+    empty, in up to ``passes`` passes (fewer when one takes nothing), at most ``limit_s``.
+    Without it a recorder that had fallen behind a running twin dropped its backlog on SIGINT
+    (up to 950 exchanges on a busy machine, found by benchmarks/faults_report.py); messages
+    published after the signal may be taken too."""
+    deadline = time.monotonic() + limit_s
+    taken = 0
+    for _ in range(passes):
+        before = taken
+        for topic, sub in node._recorded_subs.items():
+            callback = node._callbacks[topic]
+            while time.monotonic() < deadline:
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, sub.raw)
+                if got is None:
+                    break
+                callback(got[0])
+                taken += 1
+        if taken == before:
+            break
+    return taken
+
+
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run lce_car_ros recorder --ros-args -p bag:=DIR``: record until SIGINT/SIGTERM."""
     rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
@@ -360,6 +439,7 @@ def main(args: Sequence[str] | None = None) -> int:
     try:
         while not stop.is_set() and ok():
             executor.spin_once(timeout_sec=0.05)
+        drain(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -96,6 +96,9 @@ class SimConfig:
     status_every_s: float = 2.0
     quiet: bool = False
     discovery_timeout_s: float = 30.0
+    # Keep every received lockstep array in the result (tests compare them bit for bit);
+    # `lce-car sim` keeps only the last two so that memory stays flat on long runs.
+    keep_arrays: bool = True
 
     @property
     def exchanges(self) -> int:
@@ -124,8 +127,11 @@ class TwinResult:
 class _Monitor:
     """Subscribes to the lockstep topics and assembles the twin's trajectory (a plain rclpy node)."""
 
-    def __init__(self, parameters: Parameters, context: Any, name: str = "lce_car_monitor") -> None:
+    def __init__(
+        self, parameters: Parameters, context: Any, name: str = "lce_car_monitor", keep_arrays: bool = True
+    ) -> None:
         self.node = RosNode(name, context=context)
+        self.keep_arrays = keep_arrays
         self.result = TwinResult()
         self.builder = TrajectoryBuilder(parameters)
         self.result.builder = self.builder
@@ -148,10 +154,12 @@ class _Monitor:
             if k > expected and self.lost is None:
                 self.lost = f"the monitor lost {kind} messages {expected}..{k - 1} (it fell behind the twin)"
             self.last_k[kind] = max(k, self.last_k.get(kind, -1))
+            store = {"schedule": self.result.schedules, "step": self.result.wheel_steps}.get(kind, self.result.laws)
+            store[k] = data
+            if not self.keep_arrays:
+                store.pop(k - 2, None)
             if kind == "schedule":
-                self.result.schedules[k] = data
                 return
-            (self.result.wheel_steps if kind == "step" else self.result.laws)[k] = data
             self.pending.append((kind, data))
             self._feed()
 
@@ -264,7 +272,7 @@ def run_twin(
     executor = make_executor(context)
     monitor: _Monitor | None = None
     try:
-        monitor = _Monitor(config.parameters, context, name="lce_car_monitor")
+        monitor = _Monitor(config.parameters, context, name="lce_car_monitor", keep_arrays=config.keep_arrays)
         executor.add_node(monitor.node)
         if config.bag is not None and _recorder_factory is not None:
             recorder = _recorder_factory(config.bag, config)
@@ -289,6 +297,8 @@ def run_twin(
         target = config.exchanges + 1 if config.duration > 0 else None
         while not stop.requested and (target is None or monitor.taken < target
                                       or target - 1 not in result.schedules):
+            if recorder is not None and not config.processes:
+                _hold_for_recorder(recorder, monitor, stop)
             executor.spin_once(timeout_sec=0.1)
             if during is not None:
                 during(nodes if not config.processes else monitor.node, result)
@@ -310,6 +320,8 @@ def run_twin(
         return result
     finally:
         if recorder is not None:
+            if monitor is not None and hasattr(recorder, "expect"):
+                recorder.expect(monitor.taken - 1)  # wait for every topic to reach what the monitor took
             recorder.close()
         for c in children:
             if c.poll() is None:
@@ -328,6 +340,27 @@ def run_twin(
         try_shutdown(context=context)
         for s, h in old.items():
             signal.signal(s, h)
+
+
+MAX_RECORDER_LAG = 100  # exchanges a composed twin may run ahead of its recorder
+
+
+def _hold_for_recorder(recorder: Recorder, monitor: _Monitor, stop: _Stop, timeout_s: float = 30.0) -> None:
+    """Backpressure: hold a composed twin (do not spin its executor) while the recorder is more
+    than MAX_RECORDER_LAG exchanges behind the monitor. The recorder is no lockstep peer and
+    shares the GIL; unheld it fell seconds behind on a busy machine, and SIGKILL lost all of that
+    (test/faults/test_recorder_kill.py). Pausing never changes the trajectory."""
+    recorded = getattr(recorder, "recorded_k", None)
+    if recorded is None:
+        return
+    deadline = time.monotonic() + timeout_s
+    last = recorded
+    while not stop.requested and monitor.taken - 1 - recorder.recorded_k > MAX_RECORDER_LAG:  # type: ignore[attr-defined]
+        time.sleep(0.001)
+        if recorder.recorded_k != last:  # type: ignore[attr-defined]
+            last, deadline = recorder.recorded_k, time.monotonic() + timeout_s  # type: ignore[attr-defined]
+        elif time.monotonic() > deadline:
+            raise RuntimeError(f"the recorder recorded nothing for {timeout_s:g} s")
 
 
 def make_executor(context: Any) -> Any:

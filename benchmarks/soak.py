@@ -1,0 +1,193 @@
+"""Soak: a long recorded twin run; resident memory, bag completeness and exact message counts.
+
+Runs ``lce-car sim --duration T --bag DIR --quiet --json`` (T = 10,000 τ by default) as a
+child process, samples VmRSS from /proc/<pid>/status of the sim and every descendant process
+(``--processes``: the three node processes too) every ``--sample-s`` wall seconds, then checks
+the bag: complete (footer, summary, metadata.yaml), per-topic counts in the MCAP statistics and
+in metadata.yaml equal to the exact counts the lockstep gives, and the wheel steps k = 0..N each
+exactly once. Prints the memory growth of each process after the warm-up (peak of the samples
+after ``--warmup-s`` wall seconds against their first one) and the counts.
+
+    PYTHONPATH=. .venv/bin/python benchmarks/soak.py [--duration 10000] [--processes] [--keep]
+
+Exit status 0: every process grew < ``--max-growth`` (10 %) and the bag is complete with exact
+counts; 1 otherwise. Loopback only, in its own ROS domain (``--domain``, default 101; the test
+suite uses 10..99). The bag goes to a new temporary directory, removed at the end unless
+``--keep`` (it is about 1 GB at 10,000 τ).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+from mcap.reader import make_reader
+
+from lce_car_ros.bag.cdr import float64_array
+from test.faults.helpers import REPO, WHEEL_STEP, cmdline, descendants, expected_counts, rss_kib
+
+
+def _role(pid: int, root: int) -> str:
+    text = cmdline(pid)
+    for name in ("light_source", "lce_engine", "vehicle_odometry"):
+        if f"lce_car_ros.nodes.{name}" in text:
+            return name
+    return "sim" if pid == root else text[:40]
+
+
+def sample_memory(child: subprocess.Popen[bytes], every_s: float) -> dict[int, list[tuple[float, int]]]:
+    """VmRSS [KiB] of the child and its descendants every ``every_s`` s until it exits."""
+    start = time.monotonic()
+    samples: dict[int, list[tuple[float, int]]] = {}
+    roles: dict[int, str] = {}
+    while child.poll() is None:
+        now = time.monotonic() - start
+        for pid in descendants(child.pid):
+            rss = rss_kib(pid)
+            if rss is not None:
+                samples.setdefault(pid, []).append((now, rss))
+                roles.setdefault(pid, _role(pid, child.pid))
+        time.sleep(every_s)
+    sample_memory.roles = roles  # type: ignore[attr-defined]
+    return samples
+
+
+def growth(series: list[tuple[float, int]], warmup_s: float) -> tuple[int, int, int, float] | None:
+    """(baseline, peak, final) KiB after the warm-up and the relative growth peak/baseline − 1."""
+    after = [rss for t, rss in series if t >= warmup_s]
+    if len(after) < 2:
+        return None
+    base, peak = after[0], max(after)
+    return base, peak, after[-1], peak / base - 1.0
+
+
+def check_bag(bag: Path, expected: dict[str, int]) -> list[str]:
+    """Problems found in the bag (empty: complete, counts exact, wheel steps 0..N once each)."""
+    problems = []
+    metadata = bag / "metadata.yaml"
+    mcaps = sorted(bag.glob("*.mcap"))
+    if not metadata.exists():
+        problems.append("metadata.yaml missing (bag not closed)")
+    if len(mcaps) != 1:
+        return [*problems, f"expected one .mcap, found {len(mcaps)}"]
+    with mcaps[0].open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        if summary is None or summary.statistics is None:
+            return [*problems, "no MCAP summary/statistics (bag not closed)"]
+        channels = {cid: ch.topic for cid, ch in summary.channels.items()}
+        stats = {channels[cid]: n for cid, n in summary.statistics.channel_message_counts.items()}
+        ks = []
+        for _schema, _channel, message in reader.iter_messages(topics=[WHEEL_STEP]):
+            values = float64_array(message.data)
+            ks.append(-1 if values is None else int(values[0]))
+    got = {t: stats.get(t, 0) for t in expected}
+    for topic, n in expected.items():
+        if got[topic] != n:
+            problems.append(f"{topic}: {got[topic]} messages in the MCAP statistics, expected {n}")
+    extra = set(stats) - set(expected)
+    if any(stats[t] for t in extra):
+        problems.append(f"unexpected topics with messages: {sorted(t for t in extra if stats[t])}")
+    if metadata.exists():
+        info = yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]
+        meta = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+        for topic, n in expected.items():
+            if meta.get(topic) != n:
+                problems.append(f"{topic}: {meta.get(topic)} in metadata.yaml, expected {n}")
+    n_steps = expected[WHEEL_STEP]
+    if sorted(ks) != list(range(n_steps)):
+        missing = sorted(set(range(n_steps)) - set(ks))
+        problems.append(f"wheel steps not exactly 0..{n_steps - 1}: {len(ks)} found, missing {missing[:10]}")
+    return problems
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=10_000.0, help="sim time in τ (default 10000)")
+    ap.add_argument("--exchange-dt", type=float, default=0.05)
+    ap.add_argument("--processes", action="store_true", help="three node processes instead of composed")
+    ap.add_argument("--sample-s", type=float, default=2.0, help="wall seconds between memory samples")
+    ap.add_argument("--warmup-s", type=float, default=60.0, help="wall seconds of warm-up (not judged)")
+    ap.add_argument("--max-growth", type=float, default=0.10, help="allowed relative RSS growth (default 0.10)")
+    ap.add_argument("--domain", type=int, default=101, help="ROS_DOMAIN_ID (default 101)")
+    ap.add_argument("--keep", action="store_true", help="keep the bag")
+    ap.add_argument("--json", metavar="FILE", help="also write the results as JSON to this new file")
+    args = ap.parse_args()
+    if args.json and Path(args.json).exists():
+        print(f"soak: error: {args.json}: already exists; refusing to overwrite it", file=sys.stderr)
+        return 2
+
+    workdir = Path(tempfile.mkdtemp(prefix="lce_soak_"))
+    bag = workdir / "bag"
+    env = {**os.environ, "PYTHONPATH": str(REPO), "ROS_DOMAIN_ID": str(args.domain),
+           "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    cmd = [sys.executable, "-m", "lce_car_ros.cli.main", "sim", "--duration", repr(args.duration),
+           "--exchange-dt", repr(args.exchange_dt), "--bag", str(bag), "--quiet", "--json"]
+    if args.processes:
+        cmd.append("--processes")
+    print("soak: " + " ".join(cmd[2:]), flush=True)
+    started = time.monotonic()
+    child = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    samples = sample_memory(child, args.sample_s)
+    out, err = child.communicate()
+    wall = time.monotonic() - started
+    roles: dict[int, str] = getattr(sample_memory, "roles", {})
+    ok = child.returncode == 0
+    print(f"sim exit status {child.returncode}, wall {wall:.1f} s")
+    if not ok:
+        print(err.decode(errors="replace")[-2000:])
+    summary = json.loads(out.decode()) if ok and out.strip() else {}
+    if summary:
+        print(f"exchanges {summary['exchanges']}, {summary['tau_per_wall_s']:.1f} τ/s, pattern {summary['pattern']}, "
+              f"v̄ {summary['mean_speed']:.6g}")
+    results: dict[str, object] = {"command": " ".join(cmd[2:]), "wall_s": wall, "exit": child.returncode,
+                                  "summary": summary, "memory": [], "bag_problems": []}
+    print(f"\nresident memory (VmRSS; warm-up {args.warmup_s:g} s, then peak vs first sample after it)")
+    print(f"{'process':18s} {'pid':>7s} {'samples':>7s} {'at warm-up end':>15s} {'peak':>10s} {'final':>10s} "
+          f"{'growth':>8s}")
+    for pid, series in sorted(samples.items()):
+        g = growth(series, args.warmup_s)
+        if g is None:
+            continue
+        base, peak, final, rel = g
+        results["memory"].append({"process": roles.get(pid, "?"), "pid": pid, "samples": len(series),  # type: ignore[attr-defined]
+                                  "baseline_kib": base, "peak_kib": peak, "final_kib": final, "growth": rel})
+        flag = "" if rel < args.max_growth else "  <-- over the limit"
+        print(f"{roles.get(pid, '?'):18s} {pid:7d} {len(series):7d} {base / 1024:12.1f} MiB {peak / 1024:6.1f} MiB "
+              f"{final / 1024:6.1f} MiB {100 * rel:7.2f} %{flag}")
+        ok = ok and rel < args.max_growth
+    if not results["memory"]:
+        print("no process lived past the warm-up: growth not measured")
+        ok = False
+    n = round(args.duration / args.exchange_dt)
+    expected = expected_counts(n, exchange_dt=args.exchange_dt)
+    problems = check_bag(bag, expected) if bag.exists() else ["no bag written"]
+    results["bag_problems"] = problems
+    results["expected_counts"] = expected
+    print(f"\nbag {bag}: {'complete, counts exact' if not problems else 'PROBLEMS'}")
+    for topic, count in expected.items():
+        print(f"  {topic:34s} expected {count}")
+    for p in problems:
+        print(f"  problem: {p}")
+    ok = ok and not problems
+    if bag.exists():
+        size = sum(p.stat().st_size for p in bag.iterdir())
+        print(f"  size {size / 2**20:.1f} MiB")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2, sort_keys=True))
+    if not args.keep:
+        shutil.rmtree(workdir, ignore_errors=True)
+    print(f"\nsoak: {'PASS' if ok else 'FAIL'}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""SIGKILL one node of a three-process twin (with a standalone recorder) mid-run.
+
+The survivors stop advancing (the lockstep takes no step on stale input: every recorded wheel
+step is bit-equal to the uninterrupted in-process run), name the missing peer in their log and
+on /diagnostics (status ``lce_car/peers``, level ERROR) within one second of wall time, and the
+recorder's bag stays valid. Started again, the node is seen back by the survivors and the run
+resumes: the restarted node starts at exchange 0 and replays the whole run from its peers'
+transient-local history (keep-last ``topics.DEPTH`` = 5000 exchanges, 250 τ at Δ = 0.05), so
+the resumed trajectory is bit-equal to an uninterrupted one; it republishes its outputs of the
+replayed exchanges, which the bag then holds twice (counted, docs/faults.md). A node killed after
+more than DEPTH exchanges cannot be restored this way (its k = 0 input is gone)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from test.faults.scenarios import kill_node
+
+pytestmark = pytest.mark.ros
+
+
+def _check(victim: str, tmp_path: Path) -> None:
+    seed = int(os.environ.get("LCE_FAULT_SEED", time.time_ns() % 1_000_000))
+    out = kill_node(tmp_path, victim, seed)
+    where = f"(LCE_FAULT_SEED={seed}) {out}"
+    assert out.problems == [], where
+    survivors = {"light_source", "lce_engine", "vehicle_odometry"} - {victim}
+    # stop advancing: the exchanges in flight complete (k_at_kill is the observer's view, itself a
+    # few exchanges late on a busy machine: up to 4 were seen after it), then nothing for a second
+    assert out.k_at_kill >= 60, where
+    assert out.k_after_stall - out.k_at_kill <= 10 and out.k_later == out.k_after_stall, where
+    # name the missing peer, in the log and on /diagnostics, within a second
+    assert set(out.detected_s) == survivors and max(out.detected_s.values()) <= 1.0, where
+    assert all(out.logged[n] for n in survivors), where
+    # the bag stays valid and every step taken is the uninterrupted run's
+    assert out.bag_complete and out.replica_equal and out.validated, where
+    # restarted: seen back, the run resumes, and the whole recorded run is the uninterrupted one
+    assert set(out.back_s) == survivors, where
+    assert out.k_after_restart >= out.k_later + 200, where
+
+
+def test_killing_the_engine(ros_domain: int, tmp_path: Path) -> None:
+    _check("lce_engine", tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("victim", ["light_source", "vehicle_odometry"])
+def test_killing_another_node(ros_domain: int, tmp_path: Path, victim: str) -> None:
+    _check(victim, tmp_path)
