@@ -130,7 +130,27 @@ def exchange_time(k: int, exchange_dt: float) -> float:
 
 # --------------------------------------------------------------------------- messages
 @dataclass(frozen=True)
-class WheelStep:
+class _LockstepArray:
+    """A lockstep carrier: a Float64MultiArray's data, which starts with the exchange k."""
+
+    data: tuple[float, ...]
+
+    @property
+    def k(self) -> int:
+        return int(self.data[0])
+
+
+@dataclass(frozen=True)
+class _TubeArray(_LockstepArray):
+    """A carrier whose seventh value is the tube count n."""
+
+    @property
+    def tubes(self) -> int:
+        return int(self.data[6])
+
+
+@dataclass(frozen=True)
+class WheelStep(_LockstepArray):
     """Odometry → light (and the monitor): the wheel at t_k and what happened since t_{k−1}.
 
     Layout: k, t_k [s], rev_L, rev_E, rev_V, Δ [s], θ [rad], ω [rad/s], dω/dt [rad/s²],
@@ -139,13 +159,7 @@ class WheelStep:
     (−1 piece boundary, 2 stop, 3 start), piece index, θ, ω, W_drive, W_damping, W_rolling.
     """
 
-    data: tuple[float, ...]
-
     HEAD = 16
-
-    @property
-    def k(self) -> int:
-        return int(self.data[0])
 
     @property
     def marks(self) -> tuple[tuple[float, ...], ...]:
@@ -154,7 +168,7 @@ class WheelStep:
 
 
 @dataclass(frozen=True)
-class Schedule:
+class Schedule(_TubeArray):
     """Light → engine: the illumination over [t_k, t_k + Δ].
 
     Layout: k, t_k [s], rev_L, rev_E, rev_V, Δ [s], n, T0 as a rise [K], θ_k [rad],
@@ -162,17 +176,7 @@ class Schedule:
     (within rounding); piece 0 is lit by the paper's rule at θ_k.
     """
 
-    data: tuple[float, ...]
-
     HEAD = 11
-
-    @property
-    def k(self) -> int:
-        return int(self.data[0])
-
-    @property
-    def tubes(self) -> int:
-        return int(self.data[6])
 
     def pieces(self) -> list[tuple[float, tuple[bool, ...]]]:
         n, count = self.tubes, int(self.data[10])
@@ -184,7 +188,7 @@ class Schedule:
 
 
 @dataclass(frozen=True)
-class TorqueLaw:
+class TorqueLaw(_TubeArray):
     """Engine → odometry: the torque law of [t_k, t_k + Δ], piece by piece.
 
     Layout: k, t_k [s], rev_L, rev_E, rev_V, Δ [s], n, P, then P pieces of (duration [s], C0, C1,
@@ -193,17 +197,7 @@ class TorqueLaw:
     torque −(D0 + D1 e^(−u/τ) + D2 e^(−2u/τ)) ω; u [s] since the piece start.
     """
 
-    data: tuple[float, ...]
-
     HEAD = 8
-
-    @property
-    def k(self) -> int:
-        return int(self.data[0])
-
-    @property
-    def tubes(self) -> int:
-        return int(self.data[6])
 
     def piece_rows(self) -> list[tuple[float, ...]]:
         n, count = self.tubes, int(self.data[7])
