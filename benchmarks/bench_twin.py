@@ -1,10 +1,12 @@
 """Lockstep exchanges per second of the twin, against a bare rclpy three-node relay ring.
 
 The ring passes one std_msgs/Float64MultiArray A → B → C → A with the twin's QoS (reliable,
-transient-local, keep-last 100); one trip around it is the bare cost of one lockstep
+transient-local, keep-last topics.DEPTH); one trip around it is the bare cost of one lockstep
 exchange (three hops). Both are measured in the same run, composed in one process and as three processes, on the
 executor the twin uses (EventsExecutor unless LCE_CAR_EXECUTOR=single). Prints exchanges/s, the ratio to the ring,
-τ of sim time per wall second and the real-time factor at the default time scale (0.1 s).
+τ of sim time per wall second and the real-time factor at the default time scale (0.1 s), with the
+observer topics on demand (nobody subscribes: what ``lce-car sim --no-record`` publishes) and always
+(what a recording run publishes).
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_twin.py [--duration 100] [--exchange-dt 0.05]
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -131,34 +134,52 @@ def ring_child(name: str) -> None:
             executor.spin_once(timeout_sec=0.2)
 
 
-def twin(duration: float, exchange_dt: float, processes: bool) -> tuple[float, float]:
-    r = run_twin(SimConfig(Parameters(), duration=duration, exchange_dt=exchange_dt, processes=processes))
-    return r.steps_per_s, r.wall_s
+def twin(duration: float, exchange_dt: float, processes: bool, observers: str) -> float:
+    """Exchanges per second of one ``lce-car sim --no-record`` run (monitor included)."""
+    r = run_twin(SimConfig(Parameters(), duration=duration, exchange_dt=exchange_dt, processes=processes,
+                           keep_arrays=False, quiet=True, ros_args=("-p", f"observer_topics:={observers}")))
+    return r.steps_per_s
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description="twin lockstep rate vs a bare rclpy relay ring")
-    ap.add_argument("--duration", type=float, default=100.0, help="τ per twin run (composed); processes: half")
+    ap.add_argument("--duration", type=float, default=100.0, help="τ per twin run")
     ap.add_argument("--exchange-dt", type=float, default=0.05)
     ap.add_argument("--trips", type=int, default=3000)
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds; the table shows medians")
     ap.add_argument("--ring-child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.ring_child:
         ring_child(args.ring_child)
         return 0
     tau = Parameters().time_scale
-    ring_c = ring_composed(args.trips)
-    twin_c, _ = twin(args.duration, args.exchange_dt, False)
-    ring_p = ring_processes(args.trips // 3)
-    twin_p, _ = twin(args.duration / 2, args.exchange_dt, True)
+    layouts = (("composed", False), ("three processes", True))
+    rates: dict[tuple[str, str], list[float]] = {}
+    for _, processes in layouts:  # warm-up, not counted: imports, numba's cache, first discovery
+        twin(5.0, args.exchange_dt, processes, "on_demand")
+    for _ in range(args.repeats):  # interleaved, so that a change in machine load hits every row alike
+        for label, processes in layouts:
+            ring = ring_processes(args.trips // 3) if processes else ring_composed(args.trips)
+            rates.setdefault((label, "ring"), []).append(ring)
+            for observers in ("on_demand", "always"):
+                rates.setdefault((label, observers), []).append(
+                    twin(args.duration, args.exchange_dt, processes, observers))
     executor = os.environ.get("LCE_CAR_EXECUTOR", "events")
     print(f"Δ = {args.exchange_dt:g} τ, time scale τ = {tau:g} s, executor (composed and in each process): "
-          f"{executor}")
-    print("| layout | relay ring trips/s | twin exchanges/s | twin / ring | τ per wall s | real-time factor |")
-    print("|---|---|---|---|---|---|")
-    for label, ring, tw in (("composed", ring_c, twin_c), ("three processes", ring_p, twin_p)):
-        print(f"| {label} | {ring:.0f} | {tw:.0f} | {tw / ring:.2f} | {tw * args.exchange_dt:.1f} | "
-              f"{tw * args.exchange_dt * tau:.2f} |")
+          f"{executor}; medians of {args.repeats} interleaved rounds")
+    print("| layout | observer topics | relay ring trips/s | twin exchanges/s | twin / ring | τ per wall s "
+          "| real-time factor |")
+    print("|---|---|---|---|---|---|---|")
+    for label, _ in layouts:
+        ring = statistics.median(rates[(label, "ring")])
+        for observers in ("on_demand", "always"):
+            tw = statistics.median(rates[(label, observers)])
+            print(f"| {label} | {observers} | {ring:.0f} | {tw:.0f} | {tw / ring:.2f} | "
+                  f"{tw * args.exchange_dt:.1f} | {tw * args.exchange_dt * tau:.2f} |")
+    print("per round, twin (on_demand) / ring: " + "; ".join(
+        f"{label}: " + ", ".join(f"{t / r:.2f}" for t, r in zip(rates[(label, "on_demand")], rates[(label, "ring")],
+                                                                 strict=True))
+        for label, _ in layouts))
     return 0
 
 

@@ -7,6 +7,13 @@ VENV=${VENV:-.venv}
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-$(( ($$ % 90) + 5 ))}
 export PYTHONHASHSEED=0
+# numba's on-disk cache is invalidated only by a change of the function's own file, not of a
+# jitted function it calls from another module (e.g. model.hermite_stop from solvers/rk4.py):
+# a stale entry then failed at run time here ("NRT_adapt_ndarray_to_python: 'descr' is NULL").
+# One cache directory per content of the core's sources avoids that and is reused while they
+# are unchanged.
+core_hash=$(find lce_car_ros/core -name '*.py' -print0 | sort -z | xargs -0 cat | sha256sum | cut -c1-16)
+export NUMBA_CACHE_DIR=${NUMBA_CACHE_DIR:-.cache/numba/$core_hash}
 status=0
 
 echo "== ruff"

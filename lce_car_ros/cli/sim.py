@@ -103,6 +103,7 @@ def _default_bag() -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from lce_car_ros.nodes._lockstep import SystemExitError
     from lce_car_ros.nodes.sim import SimConfig, TwinResult, recorder_available, run_twin
 
     parameters = parameters_with_ros_args(args)
@@ -150,6 +151,8 @@ def run(args: argparse.Namespace) -> int:
         ) from None
     except TimeoutError as exc:
         raise LceCarError(str(exc)) from None
+    except SystemExitError as exc:  # a node refused its start value (e.g. -p observer_topics:=x)
+        raise UsageError(str(exc)) from None
     s = result.summary
     payload = {
         "pattern": s.pattern.value if s else None,

@@ -21,10 +21,11 @@ from typing import Any
 
 import rclpy
 from builtin_interfaces.msg import Time
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node as RosNode
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 from rclpy.utilities import ok as rclpy_ok
 from rclpy.utilities import try_shutdown
 from std_msgs.msg import Float64MultiArray
@@ -42,6 +43,12 @@ from lce_car_ros.nodes._params import (
     start_values,
 )
 from lce_car_ros.nodes._peers import PeerWatch
+
+# ``observer_topics``: when a node publishes its observer topics (everything but the lockstep
+# carriers, /clock, /diagnostics and the change records; docs/twin.md, "Observer topics").
+OBSERVERS_ON_DEMAND = "on_demand"  # only while some subscription is matched (the default)
+OBSERVERS_ALWAYS = "always"  # every exchange (sim sets this when it records: a complete bag)
+OBSERVER_MODES = (OBSERVERS_ON_DEMAND, OBSERVERS_ALWAYS)
 
 
 class ProtocolError(RuntimeError):
@@ -77,6 +84,16 @@ class TwinNode(RosNode):
             except ParameterError as exc:
                 raise SystemExitError(str(exc)) from None
         self.known: dict[str, float | int] = {**Parameters().as_dict(), **own}
+        observers = self.declare_parameter(
+            "observer_topics", OBSERVERS_ON_DEMAND, ParameterDescriptor(
+                description="when to publish the observer topics: 'on_demand' (while a subscriber is matched) "
+                            "or 'always' (every exchange)",
+                type=ParameterType.PARAMETER_STRING, additional_constraints=" or ".join(OBSERVER_MODES)),
+        ).value
+        reason = _observer_refusal([ros_parameter("observer_topics", observers)])
+        if reason is not None:
+            raise SystemExitError(reason)
+        self.observers_always = observers == OBSERVERS_ALWAYS
         self.declare_controls()
         self.add_pre_set_parameters_callback(self._exact_ints_as_floats)
         self.add_on_set_parameters_callback(self._on_set)
@@ -129,6 +146,8 @@ class TwinNode(RosNode):
         except ParameterError as exc:
             reason = str(exc)
         if reason is None:
+            reason = _observer_refusal(changes)
+        if reason is None:
             reason = self.validate_controls([p for p in changes if p.name not in Parameters.SPECS])
         if reason is not None:
             return SetParametersResult(successful=False, reason=reason)
@@ -144,7 +163,14 @@ class TwinNode(RosNode):
                 f"accepted {', '.join(f'{n}={v!r}' for n, v in schema_changes)}: applies from exchange "
                 f"{record.exchange}"
             )
+        for p in changes:
+            if p.name == "observer_topics":
+                self.observers_always = p.value == OBSERVERS_ALWAYS
         self.apply_controls([p for p in changes if p.name not in Parameters.SPECS])
+
+    def observed(self, publisher: Any) -> bool:
+        """Whether to publish an observer message on ``publisher`` now (``observer_topics``)."""
+        return self.observers_always or int(publisher.get_subscription_count()) > 0
 
     def _publish_record(self, record: ChangeRecord) -> None:
         self._store(record)
@@ -225,6 +251,13 @@ class TwinNode(RosNode):
         return Time(sec=sec, nanosec=min(999_999_999, round((t_s - sec) * 1e9)))
 
 
+def _observer_refusal(changes: list[Parameter]) -> str | None:
+    for p in changes:
+        if p.name == "observer_topics" and p.value not in OBSERVER_MODES:
+            return f"parameter 'observer_topics': got {p.value!r}; allowed: {' or '.join(map(repr, OBSERVER_MODES))}"
+    return None
+
+
 class SystemExitError(Exception):
     """A node cannot start (bad initial parameter); reported as one line."""
 
@@ -247,12 +280,18 @@ def run_node(factory: Callable[[], TwinNode], args: list[str] | None = None) -> 
 
     executor = make_executor(node.context)
     executor.add_node(node)
+    never = Future()  # type: ignore[no-untyped-call]  # spin in the C++ executor for up to 0.2 s a turn (not one event a turn)
     try:
-        # spin_once in a loop: EventsExecutor.spin() ignores the context's shutdown here
+        # turns in a loop: EventsExecutor.spin() ignores the context's shutdown here
         while rclpy_ok(context=node.context):
-            executor.spin_once(timeout_sec=0.2)
+            executor.spin_until_future_complete(never, timeout_sec=0.2)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down while a callback was publishing ("publisher's
+        # context is invalid"): that is a stop, not a failure.
+        if rclpy_ok(context=node.context):
+            raise
     finally:
         executor.shutdown()
         node.destroy_node()  # type: ignore[no-untyped-call]

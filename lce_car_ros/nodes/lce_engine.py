@@ -42,24 +42,26 @@ class LceEngine(TwinNode):
         self.pubs[topics.TORQUE_LAW.name].publish(float_array(law.data))
         stamp = self.stamp_of(out.t_s)
         temp_pub = self.pubs[topics.TEMPERATURE.name]
-        for i, c in enumerate(out.celsius):
-            msg = Temperature()
-            msg.header.stamp = stamp
-            msg.header.frame_id = f"tube_{i}"
-            msg.temperature = c
-            msg.variance = 0.0
-            temp_pub.publish(msg)
-        wrench = WrenchStamped()
-        wrench.header.stamp = stamp
-        wrench.header.frame_id = "base_link"
-        wrench.wrench.torque.z = out.total_nm
-        self.pubs[topics.WRENCH.name].publish(wrench)
+        if self.observed(temp_pub):
+            for i, c in enumerate(out.celsius):
+                msg = Temperature()
+                msg.header.stamp = stamp
+                msg.header.frame_id = f"tube_{i}"
+                msg.temperature = c
+                msg.variance = 0.0
+                temp_pub.publish(msg)
+        if self.observed(wrench_pub := self.pubs[topics.WRENCH.name]):
+            wrench = WrenchStamped()
+            wrench.header.stamp = stamp
+            wrench.header.frame_id = "base_link"
+            wrench.wrench.torque.z = out.total_nm
+            wrench_pub.publish(wrench)
         head = (float(k), out.t_s)
-        self.pubs[topics.TORQUES.name].publish(float_array((*head, out.drive_nm, out.damping_nm, out.total_nm)))
-        self.pubs[topics.DISPLACEMENT.name].publish(float_array((*head, *out.displacement_m)))
-        self.pubs[topics.ROPE_LENGTH.name].publish(float_array((*head, *out.rope_length_m)))
-        self.pubs[topics.ROPE_TENSION.name].publish(float_array((*head, *out.tension_n)))
-
+        for t, values in ((topics.TORQUES, (out.drive_nm, out.damping_nm, out.total_nm)),
+                          (topics.DISPLACEMENT, out.displacement_m), (topics.ROPE_LENGTH, out.rope_length_m),
+                          (topics.ROPE_TENSION, out.tension_n)):
+            if self.observed(pub := self.pubs[t.name]):
+                pub.publish(float_array((*head, *values)))
 
 def main(args: list[str] | None = None) -> int:
     return run_node(LceEngine, args)

@@ -36,7 +36,8 @@ class LightSource(TwinNode):
         schedule = self.role.schedule(WheelStep(data), revs)
         assert schedule.k == k
         self.schedule_pub.publish(float_array(schedule.data))
-        self.illumination_pub.publish(float_array(LightRole.illumination(schedule)))
+        if self.observed(self.illumination_pub):
+            self.illumination_pub.publish(float_array(LightRole.illumination(schedule)))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -30,6 +30,7 @@ from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node as RosNode
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rclpy.utilities import try_shutdown
 
 from lce_car_ros.core.coupling import (
@@ -44,6 +45,7 @@ from lce_car_ros.core.coupling import (
 from lce_car_ros.core.metrics import Summary, summarize
 from lce_car_ros.core.schema import Node, Parameters, owned_by
 from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._lockstep import OBSERVERS_ALWAYS
 from lce_car_ros.nodes._params import ChangeRecord, ros_parameter
 
 DEFAULT_DURATION = 200.0  # τ; 1000 τ takes minutes at the twin's speed
@@ -139,8 +141,14 @@ class _Monitor:
         self.pending: list[tuple[str, tuple[float, ...]]] = []
         self.last_k: dict[str, int] = {}
         self.lost: str | None = None
-        for t, kind in ((topics.WHEEL_STEP, "step"), (topics.SCHEDULE, "schedule"), (topics.TORQUE_LAW, "law")):
-            self.node.create_subscription(t.message_class, t.name, self._on(kind), t.qos())
+        self.done: Future | None = None  # completed when ``target`` rows are in (or samples were lost)
+        self.target: int | None = None
+        # The schedules are not needed for the trajectory; taken only when the arrays are kept.
+        lockstep = ((topics.WHEEL_STEP, "step"), (topics.SCHEDULE, "schedule"), (topics.TORQUE_LAW, "law"))
+        self.topics = tuple(t.name for t, _ in (lockstep if keep_arrays else (lockstep[0], lockstep[2])))
+        for t, kind in lockstep:
+            if t.name in self.topics:
+                self.node.create_subscription(t.message_class, t.name, self._on(kind), t.qos())
         pc = topics.PARAMETER_CHANGES
         self.node.create_subscription(pc.message_class, pc.name, self._on_record, pc.qos())
 
@@ -188,14 +196,22 @@ class _Monitor:
                 self.builder.add_step(WheelStep(data))
             else:
                 self.builder.add_law(TorqueLaw(data))
+        self._check_done()
 
     @property
     def taken(self) -> int:
         return len(self.builder.rows)
 
+    def _check_done(self) -> None:
+        if self.done is not None and not self.done.done() and (  # type: ignore[no-untyped-call]
+                self.lost is not None or (self.target is not None and self.taken >= self.target)):
+            self.done.set_result(True)  # type: ignore[no-untyped-call]
+
 
 def _overrides(node: Node, config: SimConfig, paused: bool) -> list[Any]:
     out = [ros_parameter(s.name, getattr(config.parameters, s.name)) for s in owned_by(node)]
+    if config.bag is not None and recorder_available():
+        out.append(ros_parameter("observer_topics", OBSERVERS_ALWAYS))  # a complete bag, whatever discovery does
     if node is Node.VEHICLE_ODOMETRY:
         out += [
             ros_parameter("exchange_dt", float(config.exchange_dt)),
@@ -229,15 +245,14 @@ class _Stop:
         self.requested = True
 
 
-def _discovered(node: Any, processes: bool) -> bool:
+def _discovered(node: Any, monitored: Sequence[str]) -> bool:
     need_pub = (topics.WHEEL_STEP.name, topics.SCHEDULE.name, topics.TORQUE_LAW.name)
     if any(node.count_publishers(t) < 1 for t in need_pub):
         return False
     if node.count_publishers(topics.PARAMETER_CHANGES.name) < 3:
         return False
-    # light, engine and odometry each subscribe to one lockstep topic, the monitor to all three
-    del processes
-    return all(node.count_subscribers(t) >= 2 for t in need_pub)
+    # light, engine and odometry each subscribe to one lockstep topic, the monitor to ``monitored``
+    return all(node.count_subscribers(t) >= 1 + (t in monitored) for t in need_pub)
 
 
 def _set_paused(node: Any, value: bool, timeout_s: float) -> tuple[Any, Any] | None:
@@ -286,7 +301,7 @@ def run_twin(
                 executor.add_node(n)
         result = monitor.result
         deadline = time.monotonic() + config.discovery_timeout_s
-        while not stop.requested and not (_discovered(monitor.node, config.processes)
+        while not stop.requested and not (_discovered(monitor.node, monitor.topics)
                                            and (recorder is None or recorder.ready())):
             executor.spin_once(timeout_sec=0.01)
             if time.monotonic() > deadline:
@@ -296,10 +311,17 @@ def run_twin(
         started = last_status = time.monotonic()
         target = config.exchanges + 1 if config.duration > 0 else None
         while not stop.requested and (target is None or monitor.taken < target
-                                      or target - 1 not in result.schedules):
+                                      or (config.keep_arrays and target - 1 not in result.schedules)):
             if recorder is not None and not config.processes:
                 _hold_for_recorder(recorder, monitor, stop)
-            executor.spin_once(timeout_sec=0.1)
+            if during is None and (recorder is None or config.processes):
+                # Many events per Python turn (the C++ executor loops); the monitor ends the turn
+                # at once when the last exchange is in.
+                monitor.done = Future()  # type: ignore[no-untyped-call]
+                monitor.target = target
+                executor.spin_until_future_complete(monitor.done, timeout_sec=0.05)
+            else:
+                executor.spin_once(timeout_sec=0.1)
             if during is not None:
                 during(nodes if not config.processes else monitor.node, result)
             now = time.monotonic()

@@ -41,6 +41,7 @@ class Topic:
     transient_local: bool
     lockstep: bool  # an input some node waits for before it advances
     layout: str  # payload, units, frames
+    observer: bool = False  # derived for people and tools; published per ``observer_topics``
 
     def qos(self) -> QoSProfile:
         """The QoS profile this topic is published (and subscribed) with."""
@@ -53,18 +54,19 @@ class Topic:
 
 
 def _t(name: str, type_name: str, cls: type, publisher: str, layout: str, *, lockstep: bool = False,
-       depth: int | None = DEPTH) -> Topic:
-    return Topic(name, type_name, cls, publisher, True, depth, True, lockstep, layout)
+       depth: int | None = DEPTH, observer: bool = False) -> Topic:
+    return Topic(name, type_name, cls, publisher, True, depth, True, lockstep, layout, observer)
 
 
 CLOCK = _t("/clock", "rosgraph_msgs/msg/Clock", Clock, "vehicle_odometry",
-           "sim time t_k = k Δ τ [s], once per exchange, before the exchange's other messages")
+           "sim time t_k = k Δ τ [s], once per exchange, right after the exchange's wheel step")
 JOINT_STATES = _t("/joint_states", "sensor_msgs/msg/JointState", JointState, "vehicle_odometry",
                   "joint 'wheel': position θ [rad], velocity ω [rad/s], effort = rope torque M_F at t_k "
-                  "[N·m] from the previous exchange's torque law (empty at k = 0); header.frame_id 'base_link'")
+                  "[N·m] from the previous exchange's torque law (empty at k = 0); header.frame_id 'base_link'",
+                  observer=True)
 ODOMETRY = _t("/odom", "nav_msgs/msg/Odometry", Odometry, "vehicle_odometry",
               "frame 'odom', child 'base_link': pose.position.x = R θ [m], twist.linear.x = v = R ω [m/s], "
-              "orientation identity; all else 0")
+              "orientation identity; all else 0", observer=True)
 WHEEL_STEP = _t("/lce_car/wheel_step", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "vehicle_odometry",
                 "lockstep carrier, see lce_car_ros.core.coupling.WheelStep: k, t_k [s], rev_L, rev_E, rev_V, "
                 "Δ [s], θ [rad], ω [rad/s], dω/dt [rad/s²], moving (0/1), direction (±1), W_drive, W_damping, "
@@ -79,7 +81,8 @@ SCHEDULE = _t("/lce_car/illumination_schedule", "std_msgs/msg/Float64MultiArray"
               "durations sum to Δ",
               lockstep=True)
 ILLUMINATION = _t("/lce_car/illumination", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "light_source",
-                  "k, t_k [s], then lit_i (1 = in the illumination zone at t_k, 0 = dark) for i = 0..n-1")
+                  "k, t_k [s], then lit_i (1 = in the illumination zone at t_k, 0 = dark) for i = 0..n-1",
+                  observer=True)
 TORQUE_LAW = _t("/lce_car/torque_law", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
                 "lockstep carrier, see coupling.TorqueLaw: k, t_k [s], rev_L, rev_E, rev_V, Δ [s], n, pieces P, "
                 "then P × (duration [s], C0, C1, S0, S1 [N·m], D0, D1, D2 [N·m·s], lit_0..lit_{n-1}, "
@@ -87,18 +90,19 @@ TORQUE_LAW = _t("/lce_car/torque_law", "std_msgs/msg/Float64MultiArray", Float64
                 lockstep=True)
 TEMPERATURE = _t("/lce_car/rope_temperature", "sensor_msgs/msg/Temperature", Temperature, "lce_engine",
                  "one message per tube per exchange, header.frame_id 'tube_<i>' (i = 0..n-1), "
-                 "temperature [°C] at t_k, variance 0")
+                 "temperature [°C] at t_k, variance 0", observer=True)
 WRENCH = _t("/lce_car/wrench", "geometry_msgs/msg/WrenchStamped", WrenchStamped, "lce_engine",
-            "frame 'base_link': torque.z = M_F, the ropes' torque on the wheel at t_k [N·m] (eq. 3); all else 0")
+            "frame 'base_link': torque.z = M_F, the ropes' torque on the wheel at t_k [N·m] (eq. 3); all else 0",
+            observer=True)
 TORQUES = _t("/lce_car/torques", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
              "k, t_k [s], driving (gravity) torque [N·m], damping torque [N·m] (the part −β Σ(x_i+L0)² ω), "
-             "M_F = their sum [N·m], all at t_k")
+             "M_F = their sum [N·m], all at t_k", observer=True)
 DISPLACEMENT = _t("/lce_car/ball_displacement", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
-                  "k, t_k [s], then x_i [m] for i = 0..n-1 (eq. 6)")
+                  "k, t_k [s], then x_i [m] for i = 0..n-1 (eq. 6)", observer=True)
 ROPE_LENGTH = _t("/lce_car/rope_length", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
-                 "k, t_k [s], then L_i (1 − x̄_i) [m] for i = 0..n-1")
+                 "k, t_k [s], then L_i (1 − x̄_i) [m] for i = 0..n-1", observer=True)
 ROPE_TENSION = _t("/lce_car/rope_tension", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
-                  "k, t_k [s], then F_i = k_s x_i [N] for i = 0..n-1")
+                  "k, t_k [s], then F_i = k_s x_i [N] for i = 0..n-1", observer=True)
 DIAGNOSTICS = _t("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray, "vehicle_odometry",
                  "one status 'lce_car/twin' every exchange k with k mod diagnostics_every == 0 and at the end: "
                  "exchange, sim_time_s, revisions, theta_rad, omega_rad_s, moving; sim-derived only (deterministic)")
@@ -114,6 +118,19 @@ TOPICS: tuple[Topic, ...] = (
     CLOCK, JOINT_STATES, ODOMETRY, WHEEL_STEP, SCHEDULE, ILLUMINATION, TORQUE_LAW, TEMPERATURE,
     WRENCH, TORQUES, DISPLACEMENT, ROPE_LENGTH, ROPE_TENSION, DIAGNOSTICS, PARAMETER_CHANGES,
 )
+
+
+def markdown_table() -> str:
+    """The topic table of docs/twin.md ("Topics"), generated from :data:`TOPICS`."""
+    lines = ["| topic | type | publisher | history | published | payload, units, frames |",
+             "|---|---|---|---|---|---|"]
+    for t in TOPICS:
+        history = "keep-all" if t.depth is None else f"keep-last {t.depth}"
+        if t.lockstep:
+            history += " (lockstep)"
+        published = "per `observer_topics`" if t.observer else "always"
+        lines.append(f"| `{t.name}` | `{t.type_name}` | {t.publisher} | {history} | {published} | {t.layout} |")
+    return "\n".join(lines) + "\n"
 
 
 def topic(name: str) -> Topic:

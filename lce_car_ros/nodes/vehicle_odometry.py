@@ -196,28 +196,31 @@ class VehicleOdometry(TwinNode):
     def _publish(self, step: WheelStep, params: Parameters) -> None:
         d = step.data
         k = step.k
+        # The lockstep carrier first: light_source can start on it while this node goes on.
+        self.pubs[topics.WHEEL_STEP.name].publish(float_array(d))
         stamp = self.stamp_of(d[1])
         clock = ClockMsg()
         clock.clock = stamp
         self.pubs[topics.CLOCK.name].publish(clock)
-        joint = JointState()
-        joint.header.stamp = stamp
-        joint.header.frame_id = "base_link"
-        joint.name = ["wheel"]
-        joint.position = [d[6]]
-        joint.velocity = [d[7]]
-        joint.effort = [] if math.isnan(d[14]) else [d[14]]
-        self.pubs[topics.JOINT_STATES.name].publish(joint)
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.header.frame_id = "odom"
-        odom.child_frame_id = "base_link"
-        radius_m = params.wheel_radius * params.length_scale
-        odom.pose.pose.position.x = radius_m * d[6]
-        odom.pose.pose.orientation.w = 1.0
-        odom.twist.twist.linear.x = radius_m * d[7]
-        self.pubs[topics.ODOMETRY.name].publish(odom)
-        self.pubs[topics.WHEEL_STEP.name].publish(float_array(d))
+        if self.observed(joint_pub := self.pubs[topics.JOINT_STATES.name]):
+            joint = JointState()
+            joint.header.stamp = stamp
+            joint.header.frame_id = "base_link"
+            joint.name = ["wheel"]
+            joint.position = [d[6]]
+            joint.velocity = [d[7]]
+            joint.effort = [] if math.isnan(d[14]) else [d[14]]
+            joint_pub.publish(joint)
+        if self.observed(odom_pub := self.pubs[topics.ODOMETRY.name]):
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.header.frame_id = "odom"
+            odom.child_frame_id = "base_link"
+            radius_m = params.wheel_radius * params.length_scale
+            odom.pose.pose.position.x = radius_m * d[6]
+            odom.pose.pose.orientation.w = 1.0
+            odom.twist.twist.linear.x = radius_m * d[7]
+            odom_pub.publish(odom)
         final = self.last_exchange is not None and k >= self.last_exchange
         if k % self.diagnostics_every == 0 or final:
             self._diagnostics(step, final)

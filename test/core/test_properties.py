@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -70,7 +71,8 @@ def test_every_bad_value_is_refused_by_the_schema_and_the_yaml_loader(data):
     with pytest.raises(ParameterError) as err:
         Parameters.from_mapping({s.name: value})
     assert s.name in str(err.value)
-    yaml_value = repr(value) if not isinstance(value, str) else f"'{value}'"
+    # a string as a YAML double-quoted scalar (JSON's escapes are YAML's): any text stays on line 3
+    yaml_value = repr(value) if not isinstance(value, str) else json.dumps(value)
     if isinstance(value, float) and not math.isfinite(value):
         yaml_value = {math.inf: ".inf", -math.inf: "-.inf"}.get(value, ".nan")
     if isinstance(value, bool):

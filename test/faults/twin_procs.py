@@ -16,6 +16,7 @@ from typing import Any
 
 from lce_car_ros.core.schema import Node, Parameters
 from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._lockstep import OBSERVERS_ALWAYS
 from lce_car_ros.nodes.sim import NODE_MODULES, SimConfig, _overrides, _ros_arg
 from test.faults.helpers import REPO, child_env
 from test.faults.observer import Observer
@@ -48,6 +49,8 @@ class ProcessTwin:
         cmd = [sys.executable, "-m", NODE_MODULES[node], "--ros-args"]
         for p in _overrides(node, self.config, paused=paused):
             cmd += ["-p", f"{p.name}:={_ros_arg(p.value)}"]
+        if self.bag is not None:
+            cmd += ["-p", f"observer_topics:={OBSERVERS_ALWAYS}"]  # what sim sets when it records
         i = self.starts[node] = self.starts.get(node, 0) + 1
         self.procs[node] = subprocess.Popen(cmd, cwd=REPO, env=child_env(), stdin=subprocess.DEVNULL,
                                             stderr=(self.workdir / f"{node.value}.{i}.log").open("wb"),

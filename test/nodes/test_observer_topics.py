@@ -1,0 +1,123 @@
+"""Observer topics (docs/twin.md, "Observer topics"): published on demand by default, every
+exchange with ``observer_topics`` = always; the lockstep is the same either way."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from typing import Any
+
+import pytest
+from rclpy.parameter import Parameter
+
+from lce_car_ros.core.coupling import CoupledRun
+from lce_car_ros.core.schema import Node, Parameters
+from lce_car_ros.nodes import topics
+from lce_car_ros.nodes.sim import SimConfig, TwinResult, run_twin
+from test.conftest import REPO
+from test.nodes.test_twin import bits
+
+pytestmark = pytest.mark.ros
+
+DT = 0.05
+DURATION = 10.0  # τ: exchanges 0..200
+SUBSCRIBE_AT = 100  # wheel steps received by the monitor before the late subscriber appears
+
+
+PER_EXCHANGE = tuple(t for t in topics.TOPICS if t.name not in ("/diagnostics", "/lce_car/parameter_changes"))
+
+
+def _exchange_of(msg: Any, period_s: float) -> int:
+    """k of a twin message: data[0] of an array, else its stamp / (Δ τ)."""
+    if hasattr(msg, "data"):
+        return int(msg.data[0])
+    stamp = msg.clock if hasattr(msg, "clock") else msg.header.stamp
+    return round((stamp.sec + stamp.nanosec * 1e-9) / period_s)
+
+
+def _run_with_late_subscribers(ros_args: tuple[str, ...] = ()) -> tuple[TwinResult, dict[str, list[int]]]:
+    """A composed run; once SUBSCRIBE_AT wheel steps are in, every per-exchange topic gets a
+    (transient-local) subscriber. Returns the run and, per topic, the k of every message received."""
+    received: dict[str, list[int]] = {t.name: [] for t in PER_EXCHANGE}
+    state: dict[str, Any] = {}
+    period_s = DT * Parameters().time_scale
+
+    def hook(nodes: Any, result: TwinResult) -> None:
+        if "subs" not in state and len(result.wheel_steps) >= SUBSCRIBE_AT:
+            node = nodes[Node.LIGHT_SOURCE]  # any node on the composed executor
+            state["subs"] = [
+                node.create_subscription(t.message_class, t.name,
+                                         lambda msg, name=t.name: received[name].append(_exchange_of(msg, period_s)),
+                                         t.qos())
+                for t in PER_EXCHANGE
+            ]
+
+    result = run_twin(SimConfig(Parameters(), duration=DURATION, exchange_dt=DT, ros_args=ros_args), during=hook)
+    return result, received
+
+
+def _assert_lockstep_unchanged(result: TwinResult) -> None:
+    run = CoupledRun(Parameters(), exchange_dt=DT)
+    run.run(round(DURATION / DT))
+    assert len(result.wheel_steps) == len(run.wheel_steps)
+    assert all(bits(result.wheel_steps[k]) == bits(s.data) for k, s in enumerate(run.wheel_steps))
+
+
+def test_on_demand_publishes_observer_topics_only_while_subscribed(ros_domain: int) -> None:
+    result, received = _run_with_late_subscribers()
+    _assert_lockstep_unchanged(result)
+    last = round(DURATION / DT)
+    tubes = Parameters().tube_count
+    for t in PER_EXCHANGE:
+        ks = sorted(received[t.name])
+        if t.observer:
+            # nothing was published before anyone listened (no history to replay): when wheel
+            # step SUBSCRIBE_AT - 1 had reached the monitor, the engine and the light had not
+            # yet started exchange SUBSCRIBE_AT - 1 ...
+            assert ks and ks[0] >= SUBSCRIBE_AT - 1, (t.name, ks[:3])
+            # ... and from its first message on, every exchange to the end
+            first = ks[0]
+        else:
+            first = 0  # published every exchange: the late subscriber gets the whole history
+        _assert_every_exchange(t, ks, first, last, tubes)
+
+
+def test_always_publishes_every_exchange(ros_domain: int) -> None:
+    result, received = _run_with_late_subscribers(("-p", "observer_topics:=always"))
+    _assert_lockstep_unchanged(result)
+    tubes = Parameters().tube_count
+    for t in PER_EXCHANGE:  # transient-local, depth > exchanges: the whole history
+        _assert_every_exchange(t, sorted(received[t.name]), 0, round(DURATION / DT), tubes)
+
+
+def _assert_every_exchange(t: topics.Topic, ks: list[int], first: int, last: int, tubes: int) -> None:
+    """``ks`` holds every exchange first..end once (n times for the temperatures), no gap; the
+    run stops once the monitor has the last exchange, so a late reader may lack only that one."""
+    per_k = tubes if t.name == topics.TEMPERATURE.name else 1
+    end = ks[-1] if ks else -1
+    assert end >= last - 1, (t.name, end)
+    assert ks == [k for k in range(first, end + 1) for _ in range(per_k)], (t.name, ks[:3], ks[-3:])
+
+
+def test_a_bad_observer_mode_is_refused_with_a_reason(ros_domain: int) -> None:
+    replies: list[Any] = []
+
+    def hook(nodes: Any, result: TwinResult) -> None:
+        if not replies and len(result.wheel_steps) >= 20:
+            replies.extend(nodes[Node.LCE_ENGINE].set_parameters([Parameter("observer_topics", value="sometimes")]))
+
+    result = run_twin(SimConfig(Parameters(), duration=2.0, exchange_dt=DT), during=hook)
+    assert len(replies) == 1 and not replies[0].successful
+    assert "observer_topics" in replies[0].reason and "'always'" in replies[0].reason, replies[0].reason
+    assert len(result.wheel_steps) == round(2.0 / DT) + 1
+
+
+def test_a_node_started_with_a_bad_observer_mode_exits_with_one_line(ros_domain: int) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "lce_car_ros.nodes.light_source", "--ros-args", "-p", "observer_topics:=sometimes"],
+        cwd=REPO, env=dict(os.environ), capture_output=True, text=True, timeout=60, check=False)
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "observer_topics" in lines[0] and "sometimes" in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
