@@ -143,35 +143,49 @@ class _Monitor:
         self.lost: str | None = None
         self.done: Future | None = None  # completed when ``target`` rows are in (or samples were lost)
         self.target: int | None = None
-        # The schedules are not needed for the trajectory; taken only when the arrays are kept.
-        lockstep = ((topics.WHEEL_STEP, "step"), (topics.SCHEDULE, "schedule"), (topics.TORQUE_LAW, "law"))
-        self.topics = tuple(t.name for t, _ in (lockstep if keep_arrays else (lockstep[0], lockstep[2])))
-        for t, kind in lockstep:
-            if t.name in self.topics:
+        if keep_arrays:  # every lockstep array as received on its own topic (tests compare them)
+            lockstep = ((topics.WHEEL_STEP, "step"), (topics.SCHEDULE, "schedule"), (topics.TORQUE_LAW, "law"))
+            for t, kind in lockstep:
                 self.node.create_subscription(t.message_class, t.name, self._on(kind), t.qos())
+            self.topics = tuple(t.name for t, _ in lockstep)
+        else:  # one message per batch instead of two per exchange (topics.MONITOR_BATCH)
+            b = topics.MONITOR_BATCH
+            self.node.create_subscription(b.message_class, b.name, self._on_batch, b.qos())
+            self.topics = (b.name,)
         pc = topics.PARAMETER_CHANGES
         self.node.create_subscription(pc.message_class, pc.name, self._on_record, pc.qos())
 
     def _on(self, kind: str) -> Callable[[Any], None]:
         def take(msg: Any) -> None:
-            data = tuple(msg.data)
-            k = int(data[0])
-            # DDS delivers one writer's samples in order: a gap means the reader fell more
-            # than topics.DEPTH samples behind and lost some.
-            expected = self.last_k.get(kind, -1) + 1
-            if k > expected and self.lost is None:
-                self.lost = f"the monitor lost {kind} messages {expected}..{k - 1} (it fell behind the twin)"
-            self.last_k[kind] = max(k, self.last_k.get(kind, -1))
-            store = {"schedule": self.result.schedules, "step": self.result.wheel_steps}.get(kind, self.result.laws)
-            store[k] = data
-            if not self.keep_arrays:
-                store.pop(k - 2, None)
-            if kind == "schedule":
-                return
-            self.pending.append((kind, data))
-            self._feed()
+            self._take(kind, tuple(msg.data))
 
         return take
+
+    def _on_batch(self, msg: Any) -> None:
+        data = msg.data
+        i = 1
+        for _ in range(int(data[0])):
+            kind = "step" if data[i] == topics.BATCH_STEP else "law"
+            length = int(data[i + 1])
+            self._take(kind, tuple(data[i + 2 : i + 2 + length]))
+            i += 2 + length
+
+    def _take(self, kind: str, data: tuple[float, ...]) -> None:
+        k = int(data[0])
+        # DDS delivers one writer's samples in order: a gap means the reader fell more
+        # than topics.DEPTH samples behind and lost some.
+        expected = self.last_k.get(kind, -1) + 1
+        if k > expected and self.lost is None:
+            self.lost = f"the monitor lost {kind} messages {expected}..{k - 1} (it fell behind the twin)"
+        self.last_k[kind] = max(k, self.last_k.get(kind, -1))
+        store = {"schedule": self.result.schedules, "step": self.result.wheel_steps}.get(kind, self.result.laws)
+        store[k] = data
+        if not self.keep_arrays:
+            store.pop(k - 2, None)
+        if kind == "schedule":
+            return
+        self.pending.append((kind, data))
+        self._feed()
 
     def _on_record(self, msg: Any) -> None:
         record = ChangeRecord.from_msg(msg)
@@ -250,6 +264,8 @@ def _discovered(node: Any, monitored: Sequence[str]) -> bool:
     if any(node.count_publishers(t) < 1 for t in need_pub):
         return False
     if node.count_publishers(topics.PARAMETER_CHANGES.name) < 3:
+        return False
+    if any(node.count_publishers(t) < 1 for t in monitored):
         return False
     # light, engine and odometry each subscribe to one lockstep topic, the monitor to ``monitored``
     return all(node.count_subscribers(t) >= 1 + (t in monitored) for t in need_pub)

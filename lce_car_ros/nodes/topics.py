@@ -120,6 +120,20 @@ TOPICS: tuple[Topic, ...] = (
 )
 
 
+# The monitor batch: vehicle_odometry passes on, every MONITOR_BATCH_EXCHANGES exchanges (and
+# whenever it holds the next wheel step: paused, paced, or at the last exchange), the wheel
+# steps it published and the torque laws it received, so that sim's monitor takes one message
+# per batch instead of two per exchange. A hidden topic (a name token starting with "_"): not
+# in TOPICS, not recorded (everything in it is on the lockstep topics). Layout: item count m,
+# then m × (kind: 0 wheel step, 1 torque law; length L; the L values of the array as published).
+MONITOR_BATCH_EXCHANGES = 32
+BATCH_STEP, BATCH_LAW = 0.0, 1.0
+MONITOR_BATCH = Topic("/lce_car/_monitor_batch", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
+                      "vehicle_odometry", True, DEPTH, True, False,
+                      "m, then m × (kind 0 wheel step / 1 torque law, length L, L values): the lockstep arrays "
+                      "vehicle_odometry published and received since the last batch")
+
+
 def markdown_table() -> str:
     """The topic table of docs/twin.md ("Topics"), generated from :data:`TOPICS`."""
     lines = ["| topic | type | publisher | history | published | payload, units, frames |",

@@ -103,6 +103,10 @@ class VehicleOdometry(TwinNode):
         qos = {t.name: t for t in (topics.WHEEL_STEP, topics.CLOCK, topics.JOINT_STATES, topics.ODOMETRY,
                                    topics.DIAGNOSTICS)}
         self.pubs = {name: self.create_publisher(t.message_class, name, t.qos()) for name, t in qos.items()}
+        batch = topics.MONITOR_BATCH
+        self.batch_pub = self.create_publisher(batch.message_class, batch.name, batch.qos())
+        self.batch: list[float] = []
+        self.batch_items = 0
         self.create_service(Trigger, "~/step_once", self._step_once)
         self.try_advance()
 
@@ -129,7 +133,9 @@ class VehicleOdometry(TwinNode):
     def process(self, k: int, data: tuple[float, ...], revs: tuple[int, int, int]) -> None:
         assert self.role is not None
         assert self.in_force is not None
+        self._add_to_batch(topics.BATCH_LAW, data)
         if self.last_exchange is not None and k >= self.last_exchange:
+            self._flush_batch()
             return
         self.role.parameters = self.in_force
         self._queue(self.role.advance(TorqueLaw(data), revs), self.in_force)
@@ -153,13 +159,24 @@ class VehicleOdometry(TwinNode):
         wall0, sim0 = self._pace_origin
         return wall0 + (sim_s - sim0) / self.rtf - now
 
+    def _add_to_batch(self, kind: float, data: tuple[float, ...]) -> None:
+        self.batch += (kind, float(len(data)), *data)
+        self.batch_items += 1
+
+    def _flush_batch(self) -> None:
+        if self.batch_items:
+            self.batch_pub.publish(float_array((float(self.batch_items), *self.batch)))
+            self.batch, self.batch_items = [], 0
+
     def _pump(self) -> None:
         while self.outbox:
             if self.paused and self.credits <= 0:
+                self._flush_batch()  # held: let the monitor catch up
                 return
             step, params = self.outbox[0]
             wait = self._due(step)
             if wait > 0.0:
+                self._flush_batch()
                 self._arm(wait)
                 return
             self.outbox.pop(0)
@@ -221,6 +238,9 @@ class VehicleOdometry(TwinNode):
             odom.pose.pose.orientation.w = 1.0
             odom.twist.twist.linear.x = radius_m * d[7]
             odom_pub.publish(odom)
+        self._add_to_batch(topics.BATCH_STEP, d)
+        if self.batch_items >= 2 * topics.MONITOR_BATCH_EXCHANGES:
+            self._flush_batch()
         final = self.last_exchange is not None and k >= self.last_exchange
         if k % self.diagnostics_every == 0 or final:
             self._diagnostics(step, final)

@@ -63,6 +63,26 @@ def test_three_processes_equal_composed(ros_domain: int, reference_run: CoupledR
     _assert_same(result, reference_run)
 
 
+def _rows_and_events(builder: Any) -> tuple[bytes, bytes]:
+    trajectory = builder.trajectory()
+    return trajectory.samples.tobytes(), trajectory.events.tobytes()
+
+
+@pytest.mark.parametrize("processes", [False, True], ids=["composed", "three-processes"])
+def test_monitor_batches_give_the_same_trajectory(ros_domain: int, reference_run: CoupledRun,
+                                                  processes: bool) -> None:
+    """``lce-car sim``'s monitor (keep_arrays off) takes vehicle_odometry's batches instead of
+    the lockstep topics: the same trajectory, bit for bit, and only the last arrays kept."""
+    result = run_twin(SimConfig(Parameters(), duration=DURATION, exchange_dt=DT, processes=processes,
+                                keep_arrays=False))
+    assert result.exchanges == N
+    assert result.builder is not None
+    assert _rows_and_events(result.builder) == _rows_and_events(reference_run.builder)
+    assert sorted(result.wheel_steps) == [N - 1, N] and not result.schedules
+    assert bits(result.wheel_steps[N]) == bits(reference_run.wheel_steps[N].data)
+    assert bits(result.laws[N]) == bits(reference_run.laws[N].data)
+
+
 def _set_once(target: str, name: str, value: Any, at_exchange: int, replies: list[Any]):  # type: ignore[no-untyped-def]
     """A `during` hook that sends one SetParameters request through the standard service."""
     from rcl_interfaces.srv import SetParameters
