@@ -11,10 +11,10 @@ import time
 from typing import Any
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
 from lce_car_ros.nodes import topics
+from lce_car_ros.nodes.sim import make_executor
 
 
 class Observer:
@@ -29,7 +29,9 @@ class Observer:
         self.node.create_subscription(w.message_class, w.name, self._on_step, w.qos())
         d = topics.DIAGNOSTICS
         self.node.create_subscription(d.message_class, d.name, self._on_diag, d.qos())
-        self.executor = SingleThreadedExecutor(context=self.context)
+        # the twin's own executor (EventsExecutor): the Python one fell ~20 wheel steps behind a
+        # three-process twin at ~900 exchanges/s, so "the last step seen at the kill" was stale
+        self.executor = make_executor(self.context)
         self.executor.add_node(self.node)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
