@@ -50,10 +50,19 @@ def bad_value(s: ParameterSpec) -> st.SearchStrategy[object]:
     return st.one_of(out_of_range(s), *extra)
 
 
+INT64 = range(-(2**63), 2**63)
+
+
 def _ros_value(value: object) -> object:
     if isinstance(value, list) and not value:
         return [0, 1, 2]  # rclpy cannot type an empty list
     return value
+
+
+def _sendable(value: object) -> bool:
+    """False for integers outside int64, which no ROS client can put in a ParameterValue."""
+    values = value if isinstance(value, list) else [value]
+    return all(v in INT64 for v in values if isinstance(v, int) and not isinstance(v, bool))
 
 
 def _refusable(s: ParameterSpec, value: object) -> bool:
@@ -105,7 +114,7 @@ def test_bad_values_are_refused_with_a_reason_and_the_run_is_unchanged(ros_domai
         def attempt(data: st.DataObject) -> None:
             s = data.draw(st.sampled_from(SCHEMA), label="parameter")
             value = _ros_value(data.draw(bad_value(s), label="value"))
-            if not _refusable(s, value):
+            if not _refusable(s, value) or not _sendable(value):
                 return
             result = _set(observer, s.owner, s.name, value)
             tried.append((s.owner.value, s.name, value, result.reason))
