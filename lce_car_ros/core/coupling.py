@@ -544,6 +544,14 @@ def integrate_wheel(
     return out, marks[:count]
 
 
+def compile_kernels() -> None:
+    """Compile (or load from numba's cache) the wheel integration now, on a one-substep law,
+    so that a run does not pay for it inside its first exchange (seconds on a cold cache)."""
+    law = np.zeros((1, LAW_FIXED))
+    law[0, 0] = 1.0e-3
+    integrate_wheel(law, np.array([0.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]), 1.0, 0.0, 1.0e-3)
+
+
 @dataclass
 class OdometryRole:
     """``vehicle_odometry``: the wheel, integrated through each exchange's torque law."""

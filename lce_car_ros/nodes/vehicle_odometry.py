@@ -28,7 +28,14 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from lce_car_ros.core.coupling import DEFAULT_EXCHANGE_DT, DEFAULT_SUBSTEP, OdometryRole, TorqueLaw, WheelStep
+from lce_car_ros.core.coupling import (
+    DEFAULT_EXCHANGE_DT,
+    DEFAULT_SUBSTEP,
+    OdometryRole,
+    TorqueLaw,
+    WheelStep,
+    compile_kernels,
+)
 from lce_car_ros.core.schema import Node, Parameters
 from lce_car_ros.nodes import topics
 from lce_car_ros.nodes._lockstep import TwinNode, float_array, run_node
@@ -108,6 +115,7 @@ class VehicleOdometry(TwinNode):
         self.batch: list[float] = []
         self.batch_items = 0
         self.create_service(Trigger, "~/step_once", self._step_once)
+        compile_kernels()  # before the first exchange, not inside it
         self.try_advance()
 
     def exchange_dt_s(self) -> float | None:
