@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from typing import Any
 
@@ -90,7 +89,9 @@ def run(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise UsageError(f"--timeout: got {args.timeout!r}; allowed: a finite number > 0")
     node_name = "/" + args.node.strip("/")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from lce_car_ros.nodes._dds import apply_defaults
+
+    apply_defaults()
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions

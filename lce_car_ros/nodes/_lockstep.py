@@ -14,7 +14,6 @@ carries (transitively) the owner's new count.
 from __future__ import annotations
 
 import array
-import os
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -34,6 +33,7 @@ from lce_car_ros.core.coupling import OWNERS, exchange_time, revisions_of
 from lce_car_ros.core.errors import ParameterError
 from lce_car_ros.core.schema import Node, Parameters, owned_by, spec
 from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._dds import apply_defaults
 from lce_car_ros.nodes._params import (
     ChangeRecord,
     as_float_if_exact,
@@ -264,7 +264,7 @@ class SystemExitError(Exception):
 
 def run_node(factory: Callable[[], TwinNode], args: list[str] | None = None) -> int:
     """``main`` of a standalone node (``ros2 run lce_car_ros <node>``)."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")  # loopback unless the user chose
+    apply_defaults()  # loopback unless the user chose
     rclpy.init(args=args if args is not None else sys.argv)
     try:
         node = factory()

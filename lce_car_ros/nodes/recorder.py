@@ -48,6 +48,7 @@ from lce_car_ros.bag.cdr import float64_array, leading_stamp_ns
 from lce_car_ros.bag.qos import Qos
 from lce_car_ros.bag.writer import DEFAULT_FLUSH_INTERVAL_S, BagWriter, TopicSpec
 from lce_car_ros.core.errors import LceCarError
+from lce_car_ros.nodes._dds import apply_defaults
 from lce_car_ros.nodes.topics import TOPICS, Topic
 
 NODE_NAME = "recorder"
@@ -419,6 +420,7 @@ def drain(node: RecorderNode, passes: int = 3, limit_s: float = 10.0) -> int:
 
 def main(args: Sequence[str] | None = None) -> int:
     """``ros2 run lce_car_ros recorder --ros-args -p bag:=DIR``: record until SIGINT/SIGTERM."""
+    apply_defaults()
     rclpy.init(args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO)
     stop = threading.Event()
 

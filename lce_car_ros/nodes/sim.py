@@ -45,6 +45,7 @@ from lce_car_ros.core.coupling import (
 from lce_car_ros.core.metrics import Summary, summarize
 from lce_car_ros.core.schema import Node, Parameters, owned_by
 from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._dds import apply_defaults
 from lce_car_ros.nodes._lockstep import OBSERVERS_ALWAYS
 from lce_car_ros.nodes._params import ChangeRecord, ros_parameter
 
@@ -58,7 +59,7 @@ NODE_MODULES = {
 
 def ensure_loopback() -> None:
     """DDS on loopback unless the user chose otherwise (README, "DDS hygiene")."""
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    apply_defaults()
 
 
 class Recorder(Protocol):

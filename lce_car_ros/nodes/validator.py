@@ -37,6 +37,7 @@ from lce_car_ros.analysis.validation import ValidationReport, format_report, val
 from lce_car_ros.bag.qos import Qos
 from lce_car_ros.bag.reader import Bag, read_bag
 from lce_car_ros.core.errors import LceCarError
+from lce_car_ros.nodes._dds import apply_defaults
 from lce_car_ros.nodes.topics import DIAGNOSTICS
 
 STATUS_NAME = "lce_car/validation"
@@ -130,6 +131,7 @@ def replay_and_publish(bag_path: str, report: ValidationReport, *, rate: float =
     context = None
     if node is None:
         context = Context()
+        apply_defaults()
         rclpy.init(context=context)
         node = Node("validator", context=context)
     try:
@@ -167,6 +169,7 @@ def _param(node: Node, name: str, default: Any, kind: type, allowed: str) -> Any
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    apply_defaults()
     rclpy.init(args=None if args is None else list(args))
     node = Node("validator")
     try:
