@@ -32,6 +32,7 @@ from lce_car_ros.nodes._lockstep import float_array
 from lce_car_ros.nodes.sim import SimConfig, make_executor, run_twin
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")  # as every twin process (nodes/_dds.py)
 os.environ.setdefault("ROS_DOMAIN_ID", "93")
 
 RING = ("ring_a", "ring_b", "ring_c")

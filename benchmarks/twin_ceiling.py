@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")  # as every twin process (nodes/_dds.py)
 os.environ.setdefault("ROS_DOMAIN_ID", "94")
 
 import rclpy

@@ -19,12 +19,14 @@ VARIABLE = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 
 
 def test_apply_defaults_sets_loopback_and_keeps_a_users_choice(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.delenv(VARIABLE, raising=False)
+    for name in _dds.DEFAULTS:
+        monkeypatch.delenv(name, raising=False)
     _dds.apply_defaults()
-    assert os.environ[VARIABLE] == "LOCALHOST"
+    assert os.environ[VARIABLE] == "LOCALHOST" and os.environ["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
     monkeypatch.setenv(VARIABLE, "SUBNET")
+    monkeypatch.setenv("FASTDDS_BUILTIN_TRANSPORTS", "DEFAULT")
     _dds.apply_defaults()
-    assert os.environ[VARIABLE] == "SUBNET"
+    assert os.environ[VARIABLE] == "SUBNET" and os.environ["FASTDDS_BUILTIN_TRANSPORTS"] == "DEFAULT"
 
 
 @pytest.mark.ros
