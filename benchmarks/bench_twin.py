@@ -28,11 +28,11 @@ from rclpy.node import Node
 
 from lce_car_ros.core.schema import Parameters
 from lce_car_ros.nodes import topics
+from lce_car_ros.nodes._dds import apply_defaults
 from lce_car_ros.nodes._lockstep import float_array
 from lce_car_ros.nodes.sim import SimConfig, make_executor, run_twin
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")  # as every twin process (nodes/_dds.py)
+apply_defaults()  # the ring on the twin's DDS defaults (loopback, UDP)
 os.environ.setdefault("ROS_DOMAIN_ID", "93")
 
 RING = ("ring_a", "ring_b", "ring_c")

@@ -28,8 +28,6 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")  # as every twin process (nodes/_dds.py)
 os.environ.setdefault("ROS_DOMAIN_ID", "94")
 
 import rclpy
@@ -40,6 +38,9 @@ from bench_twin import ring_composed
 
 from lce_car_ros.core.schema import Node, Parameters
 from lce_car_ros.nodes import _lockstep, sim, topics
+from lce_car_ros.nodes._dds import apply_defaults
+
+apply_defaults()  # the twin's DDS defaults (loopback, UDP), for the ring too
 
 
 @contextmanager

@@ -8,12 +8,13 @@ from pathlib import Path
 
 import pytest
 
+from lce_car_ros.nodes._dds import apply_defaults
+
 REPO = Path(__file__).resolve().parent.parent
 
 # Loopback only, for this process and every child it starts.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-# the package's other DDS defaults (lce_car_ros/nodes/_dds.py), for this process's own participants
-os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+apply_defaults()  # the package's other DDS defaults, for this process's own participants
 os.environ.pop("ROS_STATIC_PEERS", None)
 
 # Domain ids 0..101 are safe on Linux; give each test its own, offset by the worker's pid so

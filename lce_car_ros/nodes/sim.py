@@ -57,11 +57,6 @@ NODE_MODULES = {
 }
 
 
-def ensure_loopback() -> None:
-    """DDS on loopback unless the user chose otherwise (README, "DDS hygiene")."""
-    apply_defaults()
-
-
 class Recorder(Protocol):
     node: Any
 
@@ -292,7 +287,7 @@ def run_twin(
     ``during(handle, result)`` is called once per executor turn (tests use it to change
     parameters mid-run); ``handle`` is the dict of node objects (composed) or the monitor node.
     """
-    ensure_loopback()
+    apply_defaults()  # loopback unless the user chose otherwise (docs/twin.md, "DDS hygiene")
     stop = _Stop()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.context.Context()
@@ -327,15 +322,16 @@ def run_twin(
             _unpause(config, nodes, monitor.node, executor, deadline)
         started = last_status = time.monotonic()
         target = config.exchanges + 1 if config.duration > 0 else None
+        monitor.target = target
         while not stop.requested and (target is None or monitor.taken < target
                                       or (config.keep_arrays and target - 1 not in result.schedules)):
             if recorder is not None and not config.processes:
                 _hold_for_recorder(recorder, monitor, stop)
             if during is None and (recorder is None or config.processes):
                 # Many events per Python turn (the C++ executor loops); the monitor ends the turn
-                # at once when the last exchange is in.
+                # at once when the last exchange is in. A fresh future each turn: a done one would
+                # not spin at all while a kept array (the last schedule) is still on its way.
                 monitor.done = Future()  # type: ignore[no-untyped-call]
-                monitor.target = target
                 executor.spin_until_future_complete(monitor.done, timeout_sec=0.05)
             else:
                 executor.spin_once(timeout_sec=0.1)
