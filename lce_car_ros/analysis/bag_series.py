@@ -131,20 +131,33 @@ class Foreign:
     neighbours"): ``ignored`` the recorder saw and did not write (another run's id), per topic;
     ``conflicting`` lockstep messages the bag holds twice for one exchange k with different
     contents (a twin replays its own history bit for bit, so a second version is foreign or
-    corrupt), as "topic k = K", at most :data:`MAX_CONFLICTS_SHOWN` named of ``conflicts``."""
+    corrupt), as "topic k = K", at most :data:`MAX_CONFLICTS_SHOWN` named of ``conflicts``;
+    ``publishers`` the nodes the recorder saw publishing on a topic without a run id (/odom,
+    /joint_states, ...) that were not the twin node owning it, per topic: their messages there
+    cannot be told from the twin's."""
 
     ignored: int = 0
     by_topic: Mapping[str, int] = field(default_factory=dict)
     conflicts: int = 0
     conflicting: tuple[str, ...] = ()
+    publishers: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def clean(self) -> bool:
-        return self.ignored == 0 and self.conflicts == 0
+        return self.ignored == 0 and self.conflicts == 0 and not self.publishers
+
+    @property
+    def summary(self) -> str:
+        """A few words for a verdict: "5 foreign messages", "foreign publishers on /odom"."""
+        parts = [f"{self.ignored + self.conflicts} foreign messages"] if self.ignored or self.conflicts else []
+        if self.publishers:
+            parts.append(f"foreign publishers on {', '.join(sorted(self.publishers))}")
+        return "; ".join(parts)
 
     def as_dict(self) -> dict[str, object]:
         return {"clean": self.clean, "ignored": self.ignored, "by_topic": dict(self.by_topic),
-                "conflicts": self.conflicts, "conflicting": list(self.conflicting)}
+                "conflicts": self.conflicts, "conflicting": list(self.conflicting),
+                "publishers": {t: list(nodes) for t, nodes in self.publishers.items()}}
 
     def warning(self) -> str | None:
         """One line for stderr, or None when clean."""
@@ -152,11 +165,14 @@ class Foreign:
         if self.ignored:
             topics = ", ".join(f"{t} {n}" for t, n in sorted(self.by_topic.items()))
             parts.append(f"its recorder ignored {self.ignored} foreign messages (another run's id on the twin's "
-                         f"topics: {topics}); the lockstep topics hold only the recorded run, the observer topics "
-                         "carry no run id and may hold foreign messages")
+                         f"topics: {topics}); the topics with a run id hold only the recorded run")
         if self.conflicts:
             parts.append(f"it holds {self.conflicts} lockstep messages that contradict the run's own for the same "
                          f"exchange ({', '.join(self.conflicting)}): foreign or corrupt; the results may be wrong")
+        if self.publishers:
+            named = "; ".join(f"{t} by {', '.join(nodes)}" for t, nodes in sorted(self.publishers.items()))
+            parts.append(f"topics without a run id had publishers other than the twin's while it was recorded, whose "
+                         f"messages may be in the bag: {named}")
         return "; ".join(parts) if parts else None
 
 
@@ -296,22 +312,27 @@ def _checked(where: str, topic: str, arrays: list[np.ndarray], check: Any,
     return out
 
 
-def foreign_counts(bag: Bag) -> tuple[int, dict[str, int]]:
-    """(ignored, per topic) from the bag's :data:`FOREIGN_KEY` (metadata.yaml, else the last
-    record synced into the MCAP file); (0, {}) when it has none."""
+def foreign_counts(bag: Bag) -> tuple[int, dict[str, int], dict[str, tuple[str, ...]]]:
+    """(ignored, per topic, foreign publishers per topic) from the bag's :data:`FOREIGN_KEY`
+    (metadata.yaml, else the last record synced into the MCAP file); (0, {}, {}) when it has none."""
     text = bag.custom_data.get(FOREIGN_KEY)
     if text is None:
         text = bag.scan.metadata_records.get(FOREIGN_KEY, {}).get(FOREIGN_KEY)
     if text is None:
-        return 0, {}
+        return 0, {}, {}
     record = _json(text)
     by_topic = record.get("by_topic") if isinstance(record, dict) else None
+    publishers = record.get("publishers", {}) if isinstance(record, dict) else None
     if not isinstance(by_topic, dict) or not all(
             isinstance(t, str) and isinstance(n, int) and not isinstance(n, bool) and 0 < n < 2**63
-            for t, n in by_topic.items()):
+            for t, n in by_topic.items()) or not isinstance(publishers, dict) or not all(
+            isinstance(t, str) and isinstance(nodes, list) and nodes and all(isinstance(n, str) for n in nodes)
+            for t, nodes in publishers.items()):
         raise BagError(f"{bag.location.directory}: {FOREIGN_KEY} {shown(text)}; allowed: a JSON object "
-                       '{"ignored": N, "by_topic": {topic: n > 0}} (written by the recorder)')
-    return sum(by_topic.values()), {str(t): int(n) for t, n in sorted(by_topic.items())}
+                       '{"ignored": N, "by_topic": {topic: n > 0}, optionally "publishers": {topic: [node, ...]}} '
+                       "(written by the recorder)")
+    return (sum(by_topic.values()), {str(t): int(n) for t, n in sorted(by_topic.items())},
+            {str(t): tuple(nodes) for t, nodes in sorted(publishers.items())})
 
 
 def _first_gap(have: Mapping[int, object], first: int = 0) -> int | None:
@@ -456,12 +477,12 @@ def load_run(path: str | Path) -> RecordedRun:
     run_info: dict[str, Any] = _json(custom.get(RUN_KEY)) or {}
     repaired = _json(custom.get(REPAIR_KEY))
 
-    ignored, by_topic = foreign_counts(bag)
+    ignored, by_topic, publishers = foreign_counts(bag)
     conflicts: list[str] = []
     steps = _checked(where, WHEEL_STEP, of_segment(_arrays(bag, WHEEL_STEP)), check_wheel_step, conflicts)
     laws = _checked(where, TORQUE_LAW, of_segment(_arrays(bag, TORQUE_LAW)),
                     lambda arr: check_torque_law(arr, parameters.tube_count), conflicts)
-    foreign = Foreign(ignored, by_topic, len(conflicts), tuple(conflicts[:MAX_CONFLICTS_SHOWN]))
+    foreign = Foreign(ignored, by_topic, len(conflicts), tuple(conflicts[:MAX_CONFLICTS_SHOWN]), publishers)
     start: RoleStates | None = None
     if 0 not in steps:
         usable = [s for k, s in snapshot_states(bag, resets, parameters.tube_count).items()

@@ -237,7 +237,10 @@ def validate(run: RecordedRun, reference: Reference | None = None, tol: Toleranc
                                else ""))
     if run.foreign.ignored:
         report.notes.append(f"not clean: the recorder ignored {run.foreign.ignored} foreign messages (another run's "
-                            "id); the lockstep topics hold only the run's own, the observer topics may not")
+                            "id); the topics with a run id hold only the run's own")
+    if run.foreign.publishers:
+        report.notes.append(f"not clean: foreign publishers on {', '.join(sorted(run.foreign.publishers))} "
+                            "(topics without a run id): their messages may be in the bag; the replica uses none")
     replica, coupled = replica_checks(run, tol)
     report.checks += replica
     ours = run.trajectory
@@ -332,6 +335,6 @@ def format_report(report: ValidationReport) -> str:
         lines.append(f"{mark}  {c.group:<10} {c.name:<24} {value:>14}  (allowed {limit}){detail}")
     verdict = "MATCH" if report.passed else "MISMATCH"
     if not report.clean:
-        verdict += f" (NOT CLEAN: {report.foreign.ignored + report.foreign.conflicts} foreign messages)"
+        verdict += f" (NOT CLEAN: {report.foreign.summary})"
     lines.append("result     " + verdict)
     return "\n".join(lines)

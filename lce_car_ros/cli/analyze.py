@@ -240,6 +240,9 @@ def _print_human(p: dict[str, Any]) -> None:
         f = p["foreign"]
         print(f"FOREIGN      {f['ignored']} ignored by the recorder, {f['conflicts']} in the bag contradicting "
               "the run's own (see the warning)")
+    if p["foreign"]["publishers"]:
+        print(f"FOREIGN      publishers on {', '.join(sorted(p['foreign']['publishers']))}, topics without a run id "
+              "(see the warning)")
     if p["changes"]:
         print(f"changes      {len(p['changes'])} parameter change(s) during the run")
     for key in ("csv", "plots"):

@@ -371,6 +371,7 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
         "run_id": result.run_id,
         "foreign_messages": result.foreign_total,
         "foreign_by_participant": result.foreign,
+        "foreign_publishers": result.foreign_publishers,
         "mode": "processes" if args.processes else "composed",
         "exchange_dt": exchange_dt,
         "bag": str(bag) if bag is not None else None,
@@ -384,6 +385,10 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
               f"{result.run_id}; another participant publishes the twin's topics on this ROS domain): "
               + "; ".join(f"{who}: {sum(c.values())}" for who, c in sorted(result.foreign.items())),
               file=sys.stderr)
+    if result.foreign_publishers:
+        from lce_car_ros.nodes.recorder import publishers_line
+
+        print(f"{prog}: warning: {publishers_line(result.foreign_publishers)}", file=sys.stderr)
     if args.json:
         print_json(payload)
     else:

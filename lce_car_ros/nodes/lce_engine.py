@@ -62,7 +62,7 @@ class LceEngine(TwinNode):
                           (topics.DISPLACEMENT, out.displacement_m), (topics.ROPE_LENGTH, out.rope_length_m),
                           (topics.ROPE_TENSION, out.tension_n)):
             if self.observed(pub := self.pubs[t.name]):
-                pub.publish(float_array((*head, *values)))
+                pub.publish(float_array((*head, *values), self.run_id))
 
 def main(args: list[str] | None = None) -> int:
     from lce_car_ros.nodes._cli import exit_on_help  # noqa: PLC0415 - shared -h (nodes/_cli.py)

@@ -36,7 +36,7 @@ class LightSource(TwinNode):
         assert schedule.k == k
         self.schedule_pub.publish(float_array(schedule.data, self.run_id))
         if self.observed(self.illumination_pub):
-            self.illumination_pub.publish(float_array(LightRole.illumination(schedule)))
+            self.illumination_pub.publish(float_array(LightRole.illumination(schedule), self.run_id))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -69,7 +69,7 @@ from lce_car_ros.nodes._lockstep import RUN_KEY as RECORD_RUN_KEY
 from lce_car_ros.nodes._lockstep import reset_of_record, run_of_record
 from lce_car_ros.nodes._params import EXCHANGE_KEY, REVISION_KEY, guard_parameter_services
 from lce_car_ros.nodes.executor import make_executor
-from lce_car_ros.nodes.topics import RECORDER_NODE, TOPICS, Topic, snapshot_topic
+from lce_car_ros.nodes.topics import RECORDER_NODE, RUN_TAGGED, SHARED_TOPICS, TOPICS, Topic, snapshot_topic
 from lce_car_ros.scene.live import LiveScene
 from lce_car_ros.scene.messages import SCENE_TOPICS
 
@@ -80,7 +80,6 @@ TOPICS_KEY = "lce_car_ros.topics"
 WHEEL_STEP_TOPIC = "/lce_car/wheel_step"
 CLOCK_TOPIC = "/clock"
 CHANGES_TOPIC = "/lce_car/parameter_changes"
-LOCKSTEP_ARRAYS = ("/lce_car/wheel_step", "/lce_car/illumination_schedule", "/lce_car/torque_law")
 TORQUE_LAW_TOPIC = "/lce_car/torque_law"
 SCENE_KEY = "lce_car_ros.scene"
 # The nodes' snapshot topics (hidden: not in TOPICS), recorded by the standalone recorder.
@@ -91,6 +90,7 @@ HOLD_S = 2.0  # s of wall time the standalone recorder waits for a run's start r
 # ... and once some owner's start record has come (a twin is there): its other owners' writers
 # may match seconds later (a late recorder under load discovers a node of many endpoints slowly)
 HOLD_PARTIAL_S = 10.0
+PUBLISHER_CHECK_S = 1.0  # wall s between two looks for foreign publishers (RecorderNode.check_publishers)
 DEFAULT_SCENE_EVERY = 4  # exchanges between two /tf and /lce_car/markers records: 0.2 τ at Δ = 0.05 (docs/recording.md)
 
 
@@ -229,6 +229,8 @@ class RecorderNode(Node):
         # set of start records is adopted (_hold_until_adopted), the others are counted.
         self.run_id = run_id
         self.foreign: dict[str, int] = {}
+        # topic -> nodes (namespace/name) that published on a topic without a run id, not its owner
+        self.foreign_publishers: dict[str, set[str]] = {}
         self._foreign_dirty = False
         self._foreign_written = 0.0
         self._hold_lock = threading.Lock()
@@ -262,15 +264,20 @@ class RecorderNode(Node):
         if self.scene is not None:
             for scene_topic in SCENE_TOPICS:
                 self.writer.add_topic(TopicSpec(scene_topic.name, scene_topic.type, (scene_topic.qos,)))
-        # Wall-clock timer: flushes during quiet periods too (the writer also checks on each write).
-        self._flush_timer = self.create_timer(0.05, self._flush_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # Wall-clock timers: flushes during quiet periods too (the writer also checks on each write).
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._flush_timer = self.create_timer(0.05, self._flush_due, clock=steady)
+        self._untagged = tuple(t for t in self.topics
+                               if t.name not in RUN_TAGGED and t.name not in SHARED_TOPICS and t.name != CHANGES_TOPIC
+                               and t.name not in SNAPSHOT_NAMES)
+        self._publisher_timer = self.create_timer(PUBLISHER_CHECK_S, self.check_publishers, clock=steady)
         self.closed = False
         self.on_message: Callable[[str, int, bytes], None] | None = None
         self.get_logger().info(  # type: ignore[no-untyped-call]
             f"recording {len(self.topics)} topics into {self.directory}")
 
     def _callback_for(self, topic: str) -> Callable[[bytes], None]:
-        tagged = topic in LOCKSTEP_ARRAYS or topic in SNAPSHOT_NAMES or topic == CHANGES_TOPIC
+        tagged = topic in RUN_TAGGED or topic in SNAPSHOT_NAMES or topic == CHANGES_TOPIC
 
         def callback(data: bytes) -> None:
             data = bytes(data)
@@ -369,13 +376,43 @@ class RecorderNode(Node):
         if self.on_message is not None:
             self.on_message(topic, log_time, data)
 
+    def check_publishers(self) -> None:
+        """Note every publisher on a recorded topic without a run id (/clock, /odom, /joint_states,
+        the rope temperatures, the wrench) that is not the twin node owning the topic in the
+        recorder's namespace: its messages there cannot be told from the twin's, so the bag names
+        it (``publishers`` in :data:`~lce_car_ros.bag.writer.FOREIGN_KEY`). Looked at every
+        :data:`PUBLISHER_CHECK_S` and at close; a publisher that comes and goes between two looks
+        is missed, and one under the owner's own node name (a restarted node's previous life, or
+        an impostor) is not told apart."""
+        namespace = self.get_namespace()
+        for t in self._untagged:
+            owners = {p.strip() for p in t.publisher.split(",")}
+            try:
+                infos = self.get_publishers_info_by_topic(self.resolve_topic_name(t.ros_name))
+            except Exception:  # the context is shutting down: nothing to note
+                return
+            for info in infos:
+                if info.node_namespace == namespace and info.node_name in owners:
+                    continue
+                node = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                with self._lock:
+                    seen = self.foreign_publishers.setdefault(t.name, set())
+                    if node not in seen:
+                        seen.add(node)
+                        self._foreign_dirty = True
+
     @property
     def foreign_record(self) -> dict[str, object] | None:
         """What :data:`~lce_car_ros.bag.writer.FOREIGN_KEY` holds: the count of messages of
-        another run not written, per topic; None when there were none."""
-        if not self.foreign:
+        another run not written, per topic, and the foreign publishers on the topics without a
+        run id (:meth:`check_publishers`), if any; None when there were neither."""
+        if not self.foreign and not self.foreign_publishers:
             return None
-        return {"ignored": sum(self.foreign.values()), "by_topic": dict(sorted(self.foreign.items()))}
+        record: dict[str, object] = {"ignored": sum(self.foreign.values()),
+                                     "by_topic": dict(sorted(self.foreign.items()))}
+        if self.foreign_publishers:
+            record["publishers"] = {t: sorted(nodes) for t, nodes in sorted(self.foreign_publishers.items())}
+        return record
 
     def _write_foreign_record(self) -> None:
         """Sync the foreign counts into the bag (caller holds the lock)."""
@@ -488,6 +525,8 @@ class RecorderNode(Node):
         """Finish the bag (idempotent); returns its directory. After a failed write it tries to
         finish it all the same and leaves the file as it is if that fails too."""
         self._give_up_adopting(now=True)  # no run was adopted: recorded as before (every run, ids as 0)
+        if not self.closed:
+            self.check_publishers()
         with self._lock:
             if not self.closed:
                 self.closed = True
@@ -656,6 +695,12 @@ class SimRecorder:
         return dict(self.recorder.foreign)
 
     @property
+    def foreign_publishers(self) -> dict[str, list[str]]:
+        """Nodes seen publishing on a recorded topic without a run id, not the twin's, per topic."""
+        self.recorder.check_publishers()
+        return {t: sorted(nodes) for t, nodes in sorted(self.recorder.foreign_publishers.items())}
+
+    @property
     def recorded_k(self) -> int:
         """The largest exchange k whose wheel step is in the bag (-1 before the first); ``sim``
         holds a composed twin while it runs more than a few exchanges ahead of this."""
@@ -781,7 +826,16 @@ def main(args: Sequence[str] | None = None) -> int:
         by_topic = ", ".join(f"{t} {n}" for t, n in sorted(node.foreign.items()))
         print(f"recorder: warning: ignored {sum(node.foreign.values())} foreign messages (not of the recorded run "
               f"{node.run_id}; counted in the bag as {FOREIGN_KEY}): {by_topic}", file=sys.stderr)
+    if node.foreign_publishers:
+        print(f"recorder: warning: {publishers_line(node.foreign_publishers)}; named in the bag as {FOREIGN_KEY}",
+              file=sys.stderr)
     return 0
+
+
+def publishers_line(publishers: Mapping[str, Iterable[str]]) -> str:
+    """One clause naming the foreign publishers on topics without a run id, per topic."""
+    named = "; ".join(f"{t} by {', '.join(sorted(nodes))}" for t, nodes in sorted(publishers.items()))
+    return f"topics without a run id had publishers other than the twin's, whose messages may be in the bag: {named}"
 
 
 if __name__ == "__main__":

@@ -138,6 +138,8 @@ class TwinResult:
     run_id: int = 0
     # messages ignored as foreign (not of this run), per participant (monitor, node name) and topic
     foreign: dict[str, dict[str, int]] = field(default_factory=dict)
+    # nodes the recorder saw publishing on a recorded topic without a run id, not the twin's, per topic
+    foreign_publishers: dict[str, list[str]] = field(default_factory=dict)
     # resets of the twin (ResetSimulation): the arrays, trajectory and summary are of the segment
     # since the last one; exchanges counts that segment's
     resets: int = 0
@@ -637,6 +639,8 @@ def run_twin(
         result.foreign = _foreign_counts(monitor, nodes)
         if recorder is not None and getattr(recorder, "foreign", None):
             result.foreign["recorder"] = dict(recorder.foreign)  # type: ignore[attr-defined]
+        if recorder is not None:
+            result.foreign_publishers = dict(getattr(recorder, "foreign_publishers", {}))
         if monitor.taken >= 2:
             result.summary = summarize(monitor.builder.trajectory())
         return result

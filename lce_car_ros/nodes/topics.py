@@ -162,6 +162,15 @@ TOPICS: tuple[Topic, ...] = (
     WRENCH, TORQUES, DISPLACEMENT, ROPE_LENGTH, ROPE_TENSION, DIAGNOSTICS, PARAMETER_CHANGES,
 )
 
+# The arrays that carry the run id in layout.data_offset (docs/twin.md, "Isolation"): the lockstep
+# carriers and the twin's own observer arrays. A recorder writes only its run's, the id as 0. The
+# other recorded topics are standard messages with no room for it; a recorder notes any publisher
+# on them that is not the node owning the topic (nodes/recorder.py, RecorderNode.check_publishers).
+RUN_TAGGED = frozenset(t.name for t in (WHEEL_STEP, SCHEDULE, TORQUE_LAW, ILLUMINATION, TORQUES, DISPLACEMENT,
+                                        ROPE_LENGTH, ROPE_TENSION))
+# Topics many nodes publish by design (one ROS-wide aggregate each): another publisher there is no sign
+# of a foreign twin.
+SHARED_TOPICS = frozenset(("/diagnostics", "/tf"))
 
 # The scene topics (docs/visualization.md) vehicle_odometry publishes live, per `observer_topics`,
 # as serialized CDR from lce_car_ros.scene (the bytes the recorder writes into the bag): /tf as
@@ -193,10 +202,16 @@ LIVE_SCENE: tuple[Topic, ...] = tuple(t for t in (TF, ROBOT_DESCRIPTION, MARKERS
 # per batch instead of two per exchange. A hidden topic (a name token starting with "_"): not
 # in TOPICS, not recorded (everything in it is on the lockstep topics). Layout: item count m,
 # then m × (kind: 0 wheel step, 1 torque law; length L; the L values of the array as published).
+# Its history holds DEPTH exchanges, as the lockstep topics do (157 batches, not DEPTH batches):
+# the same slack for a reader that falls behind. At DEPTH batches (~10 kB each, their sizes varying
+# by a few hundred bytes) the two histories held ~100 MB, and their payloads, freed oldest first and
+# never quite the size of the next, fragmented glibc's heap: a --no-record run grew 5.7 B per
+# exchange, ~60 MB/h, for as long as it ran (benchmarks/soak.py; docs/faults.md, "Soak").
 MONITOR_BATCH_EXCHANGES = 32
+MONITOR_BATCH_DEPTH = -(-DEPTH // MONITOR_BATCH_EXCHANGES)
 BATCH_STEP, BATCH_LAW = 0.0, 1.0
 MONITOR_BATCH = Topic("/lce_car/_monitor_batch", "std_msgs/msg/Float64MultiArray", Float64MultiArray,
-                      "vehicle_odometry", True, DEPTH, True, False,
+                      "vehicle_odometry", True, MONITOR_BATCH_DEPTH, True, False,
                       "m, then m × (kind 0 wheel step / 1 torque law, length L, L values): the lockstep arrays "
                       "vehicle_odometry published and received since the last batch")
 

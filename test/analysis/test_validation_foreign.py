@@ -1,7 +1,8 @@
 """`analyze` and `validate` flag a bag with signs of another participant (issue 11, docs/faults.md,
 "Hostile neighbours"): messages of another run that the recorder counted and did not write mark
-the result NOT CLEAN; a lockstep message that contradicts the run's own fails validation; a
-clean bag is not flagged. ROS-free (the live recorder: test/faults/test_foreign_bag.py)."""
+the result NOT CLEAN, and so does another node publishing on a topic without a run id; a lockstep
+message that contradicts the run's own fails validation; a clean bag is not flagged. ROS-free
+(the live recorder: test/faults/test_foreign_bag.py)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,14 @@ def _counted(w: BagWriter, _run: CoupledRun) -> None:
     w.custom_data[FOREIGN_KEY] = text
 
 
+PUBLISHERS = {"ignored": 0, "by_topic": {}, "publishers": {"/odom": ["/intruder"]}}
+
+
+def _publishers(w: BagWriter, _run: CoupledRun) -> None:
+    """What the recorder writes when it saw another node publish on /odom (no run id there)."""
+    w.custom_data[FOREIGN_KEY] = json.dumps(PUBLISHERS, sort_keys=True)
+
+
 def _fake_step(w: BagWriter, run: CoupledRun) -> None:
     """A fake wheel step for k = 50 (wheel turned by 1 rad) carrying the run's id: recorded."""
     fake = list(run.wheel_steps[50].data)
@@ -41,7 +50,8 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     root = tmp_path_factory.mktemp("foreign")
     return {"clean": write_twin_bag(root / "clean", exchanges=EXCHANGES),
             "counted": write_twin_bag(root / "counted", exchanges=EXCHANGES, edit=_counted),
-            "fake": write_twin_bag(root / "fake", exchanges=EXCHANGES, edit=_fake_step)}
+            "fake": write_twin_bag(root / "fake", exchanges=EXCHANGES, edit=_fake_step),
+            "publishers": write_twin_bag(root / "publishers", exchanges=EXCHANGES, edit=_publishers)}
 
 
 def _cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -77,6 +87,21 @@ def test_foreign_messages_the_recorder_ignored_mark_the_result(bags: dict[str, P
     assert report["passed"] and not report["clean"] and report["foreign_messages"] == 5
 
 
+def test_a_foreign_publisher_on_a_topic_without_run_id_marks_the_result(
+        bags: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, err = _cli(["analyze", str(bags["publishers"]), "--json"], capsys)
+    payload = json.loads(out)
+    assert rc == 0 and payload["foreign_messages"] == 0 and not payload["foreign"]["clean"]
+    assert payload["foreign"]["publishers"] == {"/odom": ["/intruder"]}
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "/odom by /intruder" in lines[0] and "ignored" not in lines[0]
+    rc, out, err = _cli(["analyze", str(bags["publishers"])], capsys)
+    assert rc == 0 and "FOREIGN      publishers on /odom" in out
+    rc, out, err = _cli(["validate", str(bags["publishers"])], capsys)
+    assert rc == 0 and len(err.strip().splitlines()) == 1 and "/odom by /intruder" in err
+    assert out.splitlines()[-1] == "result     MATCH (NOT CLEAN: foreign publishers on /odom)"
+
+
 def test_a_recorded_fake_message_fails_validation(bags: dict[str, Path], capsys: pytest.CaptureFixture[str]) -> None:
     rc, out, err = _cli(["validate", str(bags["fake"]), "--json"], capsys)
     report = json.loads(out)
@@ -107,3 +132,14 @@ def test_a_malformed_count_is_one_line(tmp_path: Path, capsys: pytest.CaptureFix
     path = write_twin_bag(tmp_path / "bad", exchanges=20, edit=bad)
     rc, _, err = _cli(["analyze", str(path)], capsys)
     assert rc == 2 and len(err.strip().splitlines()) == 1 and FOREIGN_KEY in err
+
+
+@pytest.mark.parametrize("publishers", [{"/odom": "/intruder"}, {"/odom": []}, {"/odom": [3]}, ["/odom"]])
+def test_a_malformed_publisher_list_is_one_line(publishers: object, tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    def bad(w: BagWriter, _run: CoupledRun) -> None:
+        w.custom_data[FOREIGN_KEY] = json.dumps({"ignored": 0, "by_topic": {}, "publishers": publishers})
+
+    path = write_twin_bag(tmp_path / "bad", exchanges=20, edit=bad)
+    rc, _, err = _cli(["validate", str(path)], capsys)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and FOREIGN_KEY in err and "publishers" in err

@@ -18,6 +18,9 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+from nav_msgs.msg import Odometry
+
+from lce_car_ros.bag.cdr import float64_array
 from lce_car_ros.bag.reader import read_bag, scan
 from lce_car_ros.bag.writer import FOREIGN_KEY
 from lce_car_ros.core.coupling import CoupledRun
@@ -129,3 +132,51 @@ def test_a_bag_beside_a_lone_twin_is_not_flagged(ros_domain: int, tmp_path: Path
     validate = _cli(["validate", str(tmp_path / "bag"), "--json"])
     report = json.loads(validate.stdout)
     assert validate.returncode == 0 and validate.stderr == "" and report["passed"] and report["clean"]
+
+
+FAKE_VALUE = 12345.0  # in the fake observer messages only
+
+
+def test_foreign_observer_arrays_are_dropped_and_a_foreign_publisher_is_named(ros_domain: int,
+                                                                              tmp_path: Path) -> None:
+    """The twin's own observer arrays carry the run id: another run's are counted, not written.
+    /odom is a standard message with no room for one: the bag names its foreign publisher."""
+    intruder = Intruder()
+    torques = intruder.node.create_publisher(topics.TORQUES.message_class, topics.TORQUES.name, topics.TORQUES.qos())
+    odom = intruder.node.create_publisher(Odometry, topics.ODOMETRY.name, topics.ODOMETRY.qos())
+    sent = []
+
+    def hook(_nodes: Any, result: TwinResult) -> None:
+        intruder.spin()
+        if len(sent) >= 3 or len(result.wheel_steps) < 50:
+            return
+        k = float(max(result.wheel_steps) + 1)
+        torques.publish(float_array([k, k * 0.05 * 0.1, FAKE_VALUE, FAKE_VALUE, FAKE_VALUE], result.run_id + 1))
+        fake = Odometry()
+        fake.pose.pose.position.x = FAKE_VALUE
+        odom.publish(fake)
+        sent.append(k)
+
+    try:
+        result, recorder_err = _record(tmp_path / "bag", hook)
+    finally:
+        intruder.close()
+    assert len(sent) == 3 and result.exchanges == EXCHANGES
+    bag = read_bag(tmp_path / "bag")
+    record = json.loads(bag.custom_data[FOREIGN_KEY])
+    assert record["by_topic"] == {topics.TORQUES.name: 3}
+    assert record["publishers"] == {topics.ODOMETRY.name: ["/intruder"]}
+    assert "/odom by /intruder" in recorder_err
+    recorded = [m.data for m in bag.by_topic(topics.TORQUES.name)]
+    assert len(recorded) >= EXCHANGES // 2
+    assert all(FAKE_VALUE not in _values(data) for data in recorded)
+    validate = _cli(["validate", str(tmp_path / "bag")])
+    assert validate.returncode == 0, validate.stdout
+    assert validate.stdout.splitlines()[-1] == ("result     MATCH (NOT CLEAN: 3 foreign messages; foreign publishers "
+                                                "on /odom)")
+
+
+def _values(data: bytes) -> list[float]:
+    values = float64_array(data)
+    assert values is not None
+    return [float(v) for v in values]
