@@ -180,3 +180,26 @@ def _values(data: bytes) -> list[float]:
     values = float64_array(data)
     assert values is not None
     return [float(v) for v in values]
+
+
+def test_sim_s_own_recorder_names_a_foreign_publisher(ros_domain: int, tmp_path: Path) -> None:
+    """The same for the bag of ``run_twin`` (``lce-car sim``): TwinResult.foreign_publishers and the bag."""
+    intruder = Intruder()
+    joints = intruder.node.create_publisher(topics.JOINT_STATES.message_class, topics.JOINT_STATES.name,
+                                            topics.JOINT_STATES.qos())
+    sent = []
+
+    def hook(_nodes: Any, result: TwinResult) -> None:
+        intruder.spin()
+        if len(result.wheel_steps) >= 50 and len(sent) < 3:
+            joints.publish(topics.JOINT_STATES.message_class())
+            sent.append(1)
+
+    try:
+        result = run_twin(SimConfig(Parameters(), duration=DURATION, rtf=0.5, bag=tmp_path / "bag", quiet=True),
+                          during=hook)
+    finally:
+        intruder.close()
+    assert len(sent) == 3 and result.foreign_publishers == {topics.JOINT_STATES.name: ["/intruder"]}
+    record = json.loads(read_bag(tmp_path / "bag").custom_data[FOREIGN_KEY])
+    assert record == {"ignored": 0, "by_topic": {}, "publishers": {topics.JOINT_STATES.name: ["/intruder"]}}
