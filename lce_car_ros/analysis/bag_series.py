@@ -43,7 +43,7 @@ import numpy as np
 from lce_car_ros.bag.cdr import float64_array
 from lce_car_ros.bag.reader import Bag, read_bag
 from lce_car_ros.bag.repair import REPAIR_KEY
-from lce_car_ros.bag.writer import FOREIGN_KEY
+from lce_car_ros.bag.writer import FOREIGN_KEY, foreign_publishers_line
 from lce_car_ros.core.coupling import (
     DEFAULT_SUBSTEP,
     LAW_FIXED,
@@ -170,9 +170,7 @@ class Foreign:
             parts.append(f"it holds {self.conflicts} lockstep messages that contradict the run's own for the same "
                          f"exchange ({', '.join(self.conflicting)}): foreign or corrupt; the results may be wrong")
         if self.publishers:
-            named = "; ".join(f"{t} by {', '.join(nodes)}" for t, nodes in sorted(self.publishers.items()))
-            parts.append(f"topics without a run id had publishers other than the twin's while it was recorded, whose "
-                         f"messages may be in the bag: {named}")
+            parts.append(foreign_publishers_line(self.publishers))
         return "; ".join(parts) if parts else None
 
 
@@ -493,7 +491,8 @@ def load_run(path: str | Path) -> RecordedRun:
                            "a bag recorded from the start, or one that starts at a snapshot (a recorder started late)")
         start = usable[0]
     k0 = 0 if start is None else start.k
-    codec = Codec.of(parameters_before(parameters, changes, k0))  # wheel step k0 went out before k0's changes
+    p = parameters_before(parameters, changes, k0)  # wheel step k0 went out before k0's changes
+    codec = Codec.of(p)
     # Δ as configured (run info) when recorded; Δ [s] / τ on the wire is not always exact.
     wire_dt = float(codec.from_seconds(float(steps[k0][5])))
     if not EXCHANGE_DT_RANGE[0] <= wire_dt <= EXCHANGE_DT_RANGE[1]:
@@ -509,7 +508,6 @@ def load_run(path: str | Path) -> RecordedRun:
                        f"[{SUBSTEP_RANGE[0]:g}, {SUBSTEP_RANGE[1]:g}] τ")
     substep = float(substep)
 
-    p = parameters_before(parameters, changes, k0)
     builder = TrajectoryBuilder(p, first=k0)
     pending = dict(changes)
     k = k0
@@ -568,7 +566,7 @@ def _series(
         "t": s[:, 0], "theta": s[:, 1], "omega": s[:, 2],
         "work_drive": s[:, 3], "work_damping": s[:, 4], "work_rolling": s[:, 5],
     }
-    params_at = _parameters_by_exchange(start, changes, first + exchanges)[first:]
+    params_at = parameters_by_exchange(start, changes, exchanges, first)
     out["speed"] = s[:, 2] * np.array([p.wheel_radius for p in params_at])
     for i in range(n):
         out[f"temperature_{i}"] = s[:, 6 + i]
@@ -595,13 +593,17 @@ def _series(
     return out
 
 
-def _parameters_by_exchange(start: Parameters, changes: Sequence[Change], exchanges: int) -> list[Parameters]:
+def parameters_by_exchange(start: Parameters, changes: Sequence[Change], exchanges: int,
+                           first: int = 0) -> list[Parameters]:
+    """The parameters in force during each exchange k = ``first``.. ``first`` + ``exchanges`` − 1
+    (the changes of k included), ``start`` being those of exchange 0."""
     pending = dict(changes)
     p = start
     out = []
-    for k in range(exchanges):
+    for k in range(first + exchanges):
         if k in pending:
             p = p.replace(**pending[k])
-        out.append(p)
+        if k >= first:
+            out.append(p)
     return out
 

@@ -44,7 +44,7 @@ import numpy as np
 
 from lce_car_ros.analysis.bag_series import Foreign, RecordedRun
 from lce_car_ros.analysis.references import Reference
-from lce_car_ros.core.coupling import CoupledRun
+from lce_car_ros.core.coupling import CoupledRun, RoleStates
 from lce_car_ros.core.errors import BagError, SolverError
 from lce_car_ros.core.metrics import Summary, summarize
 from lce_car_ros.core.schema import Group, Parameters
@@ -133,12 +133,18 @@ def _zone_events(trajectory: Trajectory) -> int:
     return int(np.count_nonzero((kinds == EventKind.ENTER) | (kinds == EventKind.EXIT)))
 
 
+def _coupled_run(run: RecordedRun, start: RoleStates | None) -> Trajectory:
+    """The in-process coupled run of ``run``'s parameters and changes up to its last recorded
+    exchange, from the roles of ``start`` (None: from exchange 0)."""
+    last = run.start_exchange + run.coverage.exchanges - 1
+    return CoupledRun(run.parameters, exchange_dt=run.exchange_dt, substep=run.substep,
+                      changes=[(j, v) for j, v in run.changes], start=start).run(max(last, 0))
+
+
 def replica_checks(run: RecordedRun, tol: Tolerances) -> tuple[list[Check], Trajectory]:
     """The bag against the in-process coupled run, from exchange 0 or from the bag's snapshot."""
-    exchanges = run.start_exchange + run.coverage.exchanges - 1
     try:
-        coupled = CoupledRun(run.parameters, exchange_dt=run.exchange_dt, substep=run.substep,
-                             changes=[(j, v) for j, v in run.changes], start=run.start).run(max(exchanges, 0))
+        coupled = _coupled_run(run, run.start)
     except ValueError as exc:  # a snapshot state that does not fit the roles
         raise BagError(f"{run.path}: the snapshot of exchange {run.start_exchange} cannot be restored: {exc}") \
             from None
@@ -160,8 +166,7 @@ def pointwise_checks(bag: Trajectory, reference: np.ndarray, tol: Tolerances, t_
     """Compare ``bag`` samples with ``reference`` sample rows at the common times
     ``t_from`` ≤ t ≤ ``t_from`` + stretch."""
     def stretch(rows: np.ndarray) -> np.ndarray:
-        return rows[rows[:, 0] <= t_from + tol.stretch + 1e-9] if not t_from else \
-            rows[(rows[:, 0] >= t_from - 1e-9) & (rows[:, 0] <= t_from + tol.stretch + 1e-9)]
+        return rows[(rows[:, 0] >= t_from - 1e-9) & (rows[:, 0] <= t_from + tol.stretch + 1e-9)]
 
     ref = stretch(reference)
     ours = stretch(bag.samples)
@@ -284,13 +289,11 @@ def _against_the_whole_run(report: ValidationReport, run: RecordedRun, reference
     """The pointwise and invariant checks of a bag that starts at a snapshot (see the module doc)."""
     ours = run.trajectory
     t_from, t_end = float(ours.samples[0, 0]), float(ours.samples[-1, 0])
-    last = run.start_exchange + run.coverage.exchanges - 1
-    whole = CoupledRun(run.parameters, exchange_dt=run.exchange_dt, substep=run.substep,
-                       changes=[(j, v) for j, v in run.changes]).run(last)
+    whole = _cut(_coupled_run(run, None), t_end)
     report.reference = (f"in-process coupled run from exchange 0 (the bag starts at the snapshot of exchange "
                         f"{run.start_exchange})")
-    report.checks += pointwise_checks(ours, _cut(whole, t_end).samples, tol, t_from)
-    ref_traj = _window(_cut(whole, t_end), t_from)
+    report.checks += pointwise_checks(ours, whole.samples, tol, t_from)
+    ref_traj = _window(whole, t_from)
     if reference is not None:
         report.reference += f"; invariants against {reference.source}"
         report.checks.append(parameter_check(run.parameters, reference.parameters))

@@ -31,7 +31,7 @@ import os
 import shutil
 import time
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -66,13 +66,22 @@ METADATA_VERSION = 9
 LIBRARY = "lce_car_ros bag writer (mcap records)"
 START_RECORD = "lce_car_ros"  # MCAP metadata record written at open: the custom_data snapshot
 # Messages a recorder saw but did not write because they belong to another run (docs/faults.md,
-# "Hostile neighbours"): a JSON object ``{"ignored": N, "by_topic": {topic: n}}``, as a metadata
-# record of this name (written again whenever the counts grew, so a repaired bag keeps the last
-# one synced) and as this key of ``custom_data``. Absent when there were none.
+# "Hostile neighbours"), and the other nodes it saw publishing on topics that carry no run id: a
+# JSON object ``{"ignored": N, "by_topic": {topic: n}}``, with ``"publishers": {topic: [node, ...]}``
+# when there were any, as a metadata record of this name (written again whenever it grew, so a
+# repaired bag keeps the last one synced) and as this key of ``custom_data``. Absent when there
+# were neither.
 FOREIGN_KEY = "lce_car_ros.foreign"
 DEFAULT_FLUSH_INTERVAL_S = 0.25
 DEFAULT_CHUNK_BYTES = 256 * 1024
 COMPRESSIONS = ("none", "lz4", "zstd")
+
+
+def foreign_publishers_line(publishers: Mapping[str, Iterable[str]]) -> str:
+    """One clause naming the ``publishers`` of a :data:`FOREIGN_KEY` record, per topic (the
+    recorder's exit warning, ``lce-car sim``'s, ``analyze``'s and ``validate``'s)."""
+    named = "; ".join(f"{t} by {', '.join(sorted(nodes))}" for t, nodes in sorted(publishers.items()))
+    return f"topics without a run id had publishers other than the twin's, whose messages may be in the bag: {named}"
 
 
 @dataclass(frozen=True)

@@ -386,9 +386,9 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
               + "; ".join(f"{who}: {sum(c.values())}" for who, c in sorted(result.foreign.items())),
               file=sys.stderr)
     if result.foreign_publishers:
-        from lce_car_ros.nodes.recorder import publishers_line
+        from lce_car_ros.bag.writer import foreign_publishers_line
 
-        print(f"{prog}: warning: {publishers_line(result.foreign_publishers)}", file=sys.stderr)
+        print(f"{prog}: warning: {foreign_publishers_line(result.foreign_publishers)}", file=sys.stderr)
     if args.json:
         print_json(payload)
     else:

@@ -60,7 +60,7 @@ from std_msgs.msg import Float64MultiArray
 from lce_car_ros.bag import schemas
 from lce_car_ros.bag.cdr import float64_array, leading_stamp_ns
 from lce_car_ros.bag.qos import Qos
-from lce_car_ros.bag.writer import DEFAULT_FLUSH_INTERVAL_S, FOREIGN_KEY, BagWriter, TopicSpec
+from lce_car_ros.bag.writer import DEFAULT_FLUSH_INTERVAL_S, FOREIGN_KEY, BagWriter, TopicSpec, foreign_publishers_line
 from lce_car_ros.core.errors import LceCarError
 from lce_car_ros.core.schema import Node as TwinNode
 from lce_car_ros.core.schema import Parameters
@@ -139,8 +139,13 @@ def reader_qos(offered: QoSProfile) -> QoSProfile:
     )
 
 
+def publishing_nodes(t: Topic) -> set[str]:
+    """The twin nodes that publish ``t`` (``Topic.publisher``: one name, or several comma-separated)."""
+    return {p.strip() for p in t.publisher.split(",") if p.strip()}
+
+
 def expected_publishers(t: Topic) -> int:
-    return len([p for p in t.publisher.split(",") if p.strip()])
+    return len(publishing_nodes(t))
 
 
 def stamp_ns(data: bytes) -> int | None:
@@ -148,17 +153,25 @@ def stamp_ns(data: bytes) -> int | None:
     return leading_stamp_ns(data)
 
 
-def _values(data: bytes) -> np.ndarray:
+def array_values(data: bytes) -> np.ndarray:
+    """The values of a serialized Float64MultiArray: read in place when its layout is empty
+    (:func:`~lce_car_ros.bag.cdr.float64_array`), else deserialized."""
     values = float64_array(data)
     if values is None:
         values = np.asarray(deserialize_message(data, Float64MultiArray).data, dtype=np.float64)
     return values
 
 
+def is_run_tagged(topic: str) -> bool:
+    """Whether messages on ``topic`` carry the run id: the arrays of topics.RUN_TAGGED, the
+    snapshots and the change records; the others are recorded from any publisher."""
+    return topic in RUN_TAGGED or topic in SNAPSHOT_NAMES or topic == CHANGES_TOPIC
+
+
 def snapshot_time_ns(data: bytes) -> int | None:
     """t_k = k Δ of a snapshot (``data[0]`` k, ``data[5]`` Δ [s]; topics.SNAPSHOT_LAYOUT) in ns;
     None if Δ is unknown (NaN) or the array is too short."""
-    values = _values(data)
+    values = array_values(data)
     if len(values) < 6 or not (values[0] >= 0.0 and values[5] >= 0.0 and np.isfinite(values[0] * values[5])):
         return None
     return round(float(values[0]) * float(values[5]) * 1e9)
@@ -166,9 +179,7 @@ def snapshot_time_ns(data: bytes) -> int | None:
 
 def array_time_ns(data: bytes) -> int | None:
     """t_k of a twin array message (``data[1]``, seconds) in ns; None if it has no such entry."""
-    values = float64_array(data)
-    if values is None:
-        values = np.asarray(deserialize_message(data, Float64MultiArray).data, dtype=np.float64)
+    values = array_values(data)
     if len(values) < 2 or not values[1] >= 0.0:
         return None
     return round(float(values[1]) * 1e9)
@@ -267,9 +278,9 @@ class RecorderNode(Node):
         # Wall-clock timers: flushes during quiet periods too (the writer also checks on each write).
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._flush_timer = self.create_timer(0.05, self._flush_due, clock=steady)
-        self._untagged = tuple(t for t in self.topics
-                               if t.name not in RUN_TAGGED and t.name not in SHARED_TOPICS and t.name != CHANGES_TOPIC
-                               and t.name not in SNAPSHOT_NAMES)
+        # (name, resolved name, owner nodes) of each recorded topic without a run id (check_publishers)
+        self._untagged = tuple((t.name, self.resolve_topic_name(t.ros_name), publishing_nodes(t))
+                               for t in self.topics if not is_run_tagged(t.name) and t.name not in SHARED_TOPICS)
         self._publisher_timer = self.create_timer(PUBLISHER_CHECK_S, self.check_publishers, clock=steady)
         self.closed = False
         self.on_message: Callable[[str, int, bytes], None] | None = None
@@ -277,7 +288,7 @@ class RecorderNode(Node):
             f"recording {len(self.topics)} topics into {self.directory}")
 
     def _callback_for(self, topic: str) -> Callable[[bytes], None]:
-        tagged = topic in RUN_TAGGED or topic in SNAPSHOT_NAMES or topic == CHANGES_TOPIC
+        tagged = is_run_tagged(topic)
 
         def callback(data: bytes) -> None:
             data = bytes(data)
@@ -385,18 +396,17 @@ class RecorderNode(Node):
         is missed, and one under the owner's own node name (a restarted node's previous life, or
         an impostor) is not told apart."""
         namespace = self.get_namespace()
-        for t in self._untagged:
-            owners = {p.strip() for p in t.publisher.split(",")}
+        for name, resolved, owned_by in self._untagged:
             try:
-                infos = self.get_publishers_info_by_topic(self.resolve_topic_name(t.ros_name))
+                infos = self.get_publishers_info_by_topic(resolved)
             except Exception:  # the context is shutting down: nothing to note
                 return
             for info in infos:
-                if info.node_namespace == namespace and info.node_name in owners:
+                if info.node_namespace == namespace and info.node_name in owned_by:
                     continue
                 node = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
                 with self._lock:
-                    seen = self.foreign_publishers.setdefault(t.name, set())
+                    seen = self.foreign_publishers.setdefault(name, set())
                     if node not in seen:
                         seen.add(node)
                         self._foreign_dirty = True
@@ -428,9 +438,7 @@ class RecorderNode(Node):
     def _write_scene(self, topic: str, data: bytes) -> None:
         """The scene records that this wheel step or torque law completes (caller holds the lock)."""
         assert self.scene is not None
-        values = float64_array(data)
-        if values is None:
-            values = np.asarray(deserialize_message(data, Float64MultiArray).data, dtype=np.float64)
+        values = array_values(data)
         if len(values) < 8:
             return
         try:
@@ -657,9 +665,7 @@ class SimRecorder:
         if log_time > self._latest.get(topic, -1):
             self._latest[topic] = log_time
         if topic == WHEEL_STEP_TOPIC:
-            values = float64_array(data)
-            if values is None:
-                values = np.asarray(deserialize_message(data, Float64MultiArray).data)
+            values = array_values(data)
             if len(values):
                 self._max_wheel_k = max(self._max_wheel_k, int(values[0]))
 
@@ -827,15 +833,9 @@ def main(args: Sequence[str] | None = None) -> int:
         print(f"recorder: warning: ignored {sum(node.foreign.values())} foreign messages (not of the recorded run "
               f"{node.run_id}; counted in the bag as {FOREIGN_KEY}): {by_topic}", file=sys.stderr)
     if node.foreign_publishers:
-        print(f"recorder: warning: {publishers_line(node.foreign_publishers)}; named in the bag as {FOREIGN_KEY}",
-              file=sys.stderr)
+        print(f"recorder: warning: {foreign_publishers_line(node.foreign_publishers)}; named in the bag as "
+              f"{FOREIGN_KEY}", file=sys.stderr)
     return 0
-
-
-def publishers_line(publishers: Mapping[str, Iterable[str]]) -> str:
-    """One clause naming the foreign publishers on topics without a run id, per topic."""
-    named = "; ".join(f"{t} by {', '.join(sorted(nodes))}" for t, nodes in sorted(publishers.items()))
-    return f"topics without a run id had publishers other than the twin's, whose messages may be in the bag: {named}"
 
 
 if __name__ == "__main__":

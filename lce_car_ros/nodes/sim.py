@@ -640,7 +640,7 @@ def run_twin(
         if recorder is not None and getattr(recorder, "foreign", None):
             result.foreign["recorder"] = dict(recorder.foreign)  # type: ignore[attr-defined]
         if recorder is not None:
-            result.foreign_publishers = dict(getattr(recorder, "foreign_publishers", {}))
+            result.foreign_publishers = getattr(recorder, "foreign_publishers", {})
         if monitor.taken >= 2:
             result.summary = summarize(monitor.builder.trajectory())
         return result

@@ -67,30 +67,17 @@ class CarState:
         return round(Scales.of(self.parameters).seconds(self.t) * 1e9)
 
 
-def _parameters_by_exchange(start: Parameters, changes: Sequence[tuple[int, dict[str, float | int]]],
-                            count: int) -> list[Parameters]:
-    pending = dict(changes)
-    p = start
-    out = []
-    for k in range(count):
-        if k in pending:
-            p = p.replace(**pending[k])
-        out.append(p)
-    return out
-
-
 def recorded_states(run: object, exchanges: Sequence[int] | None = None) -> Iterator[CarState]:
     """The :class:`CarState` of each recorded exchange k of ``run`` (a
     :class:`~lce_car_ros.analysis.bag_series.RecordedRun`), all of them or those in ``exchanges``."""
-    from lce_car_ros.analysis.bag_series import RecordedRun  # noqa: PLC0415 - keeps scene import light
+    from lce_car_ros.analysis.bag_series import RecordedRun, parameters_by_exchange  # noqa: PLC0415 - keeps scene import light
 
     if not isinstance(run, RecordedRun):
         raise LceCarError(f"recorded_states: got a {type(run).__name__}; allowed: a RecordedRun (load_run)")
     series = run.series
     count = len(series["t"])
     k0 = run.start_exchange  # row k is exchange k0 + k (a bag from a snapshot starts at k0 > 0)
-    params = _parameters_by_exchange(run.parameters_at(k0 - 1), [(j - k0, v) for j, v in run.changes if j >= k0],
-                                     count)
+    params = parameters_by_exchange(run.parameters, run.changes, count, k0)
     n = run.parameters.tube_count
     temps = np.column_stack([series[f"temperature_{i}"] for i in range(n)])
     for k in range(count) if exchanges is None else exchanges:
