@@ -91,6 +91,12 @@ HOLD_S = 2.0  # s of wall time the standalone recorder waits for a run's start r
 # may match seconds later (a late recorder under load discovers a node of many endpoints slowly)
 HOLD_PARTIAL_S = 10.0
 PUBLISHER_CHECK_S = 1.0  # wall s between two looks for foreign publishers (RecorderNode.check_publishers)
+# The graph names an endpoint whose participant's node names have not been discovered yet so (rmw's
+# "unknown" names): a fresh-clone CI run saw the twin's own /clock, /odom, ... that way. Such an
+# endpoint counts as foreign only once it has stayed unnamed this long (wall s): a DDS writer that
+# is no ROS node at all.
+UNKNOWN_NODE_NAMES = ("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_")
+UNNAMED_GRACE_S = 10.0
 DEFAULT_SCENE_EVERY = 4  # exchanges between two /tf and /lce_car/markers records: 0.2 τ at Δ = 0.05 (docs/recording.md)
 
 
@@ -281,6 +287,7 @@ class RecorderNode(Node):
         # (name, resolved name, owner nodes) of each recorded topic without a run id (check_publishers)
         self._untagged = tuple((t.name, self.resolve_topic_name(t.ros_name), publishing_nodes(t))
                                for t in self.topics if not is_run_tagged(t.name) and t.name not in SHARED_TOPICS)
+        self._unnamed_since: dict[bytes, float] = {}  # endpoint GID -> monotonic s it was first seen unnamed
         self._publisher_timer = self.create_timer(PUBLISHER_CHECK_S, self.check_publishers, clock=steady)
         self.closed = False
         self.on_message: Callable[[str, int, bytes], None] | None = None
@@ -394,8 +401,10 @@ class RecorderNode(Node):
         it (``publishers`` in :data:`~lce_car_ros.bag.writer.FOREIGN_KEY`). Looked at every
         :data:`PUBLISHER_CHECK_S` and at close; a publisher that comes and goes between two looks
         is missed, and one under the owner's own node name (a restarted node's previous life, or
-        an impostor) is not told apart."""
+        an impostor) is not told apart. An endpoint whose node is not known yet is named only
+        once it has stayed so for :data:`UNNAMED_GRACE_S` (then: not a ROS node)."""
         namespace = self.get_namespace()
+        now = time.monotonic()
         for name, resolved, owned_by in self._untagged:
             try:
                 infos = self.get_publishers_info_by_topic(resolved)
@@ -404,7 +413,13 @@ class RecorderNode(Node):
             for info in infos:
                 if info.node_namespace == namespace and info.node_name in owned_by:
                     continue
-                node = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                if info.node_name in UNKNOWN_NODE_NAMES or info.node_namespace in UNKNOWN_NODE_NAMES:
+                    gid = bytes(info.endpoint_gid)
+                    if now - self._unnamed_since.setdefault(gid, now) < UNNAMED_GRACE_S:
+                        continue  # discovery has not brought its node's names yet
+                    node = f"(no ROS node: endpoint {gid.hex()})"
+                else:
+                    node = f"{info.node_namespace.rstrip('/')}/{info.node_name}"
                 with self._lock:
                     seen = self.foreign_publishers.setdefault(name, set())
                     if node not in seen:

@@ -18,14 +18,16 @@ import pytest
 
 pytest.importorskip("rclpy")
 
+import rclpy
 from nav_msgs.msg import Odometry
+from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from lce_car_ros.bag.cdr import float64_array
 from lce_car_ros.bag.reader import read_bag, scan
 from lce_car_ros.bag.writer import FOREIGN_KEY
 from lce_car_ros.core.coupling import CoupledRun
 from lce_car_ros.core.schema import Node, Parameters
-from lce_car_ros.nodes import topics
+from lce_car_ros.nodes import recorder, topics
 from lce_car_ros.nodes._lockstep import RUN_KEY, float_array
 from lce_car_ros.nodes._params import ChangeRecord, to_value_msg
 from lce_car_ros.nodes.sim import SimConfig, TwinResult, run_twin
@@ -203,3 +205,28 @@ def test_sim_s_own_recorder_names_a_foreign_publisher(ros_domain: int, tmp_path:
     assert len(sent) == 3 and result.foreign_publishers == {topics.JOINT_STATES.name: ["/intruder"]}
     record = json.loads(read_bag(tmp_path / "bag").custom_data[FOREIGN_KEY])
     assert record == {"ignored": 0, "by_topic": {}, "publishers": {topics.JOINT_STATES.name: ["/intruder"]}}
+
+
+def test_an_endpoint_whose_node_is_not_discovered_yet_is_named_only_after_the_grace(
+        ros_domain: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The graph gives an endpoint of a participant whose node names have not come yet rmw's
+    "unknown" names (a CI run saw the twin's own /odom so): not foreign then; one that stays so
+    past UNNAMED_GRACE_S is a DDS writer with no ROS node, and is named."""
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = recorder.RecorderNode(tmp_path / "bag", context=context)
+    try:
+        unnamed = TopicEndpointInfo(node_name="_NODE_NAME_UNKNOWN_", node_namespace="_NODE_NAMESPACE_UNKNOWN_",
+                                    endpoint_gid=[7] * 16)
+        own = TopicEndpointInfo(node_name="vehicle_odometry", node_namespace="/", endpoint_gid=[8] * 16)
+        monkeypatch.setattr(node, "get_publishers_info_by_topic",
+                            lambda name: [unnamed, own] if name == topics.ODOMETRY.name else [])
+        node.check_publishers()
+        assert node.foreign_publishers == {}
+        monkeypatch.setattr(recorder, "UNNAMED_GRACE_S", 0.0)
+        node.check_publishers()
+        assert node.foreign_publishers == {topics.ODOMETRY.name: {f"(no ROS node: endpoint {'07' * 16})"}}
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
