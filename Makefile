@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 DEPS_STAMP := $(VENV)/.deps-installed
-# DDS stays on loopback (see README, "DDS hygiene").
+# DDS stays on loopback (README.md; lce_car_ros/nodes/_dds.py sets the same default for every entry point).
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export AMENT_PREFIX_PATH := $(abspath $(VENV))$(if $(AMENT_PREFIX_PATH),:$(AMENT_PREFIX_PATH))
 
@@ -14,7 +14,7 @@ $(DEPS_STAMP): requirements.lock
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-input -r requirements.lock
 	touch $@
 
-# The ROS interface packages under interfaces/ (tf2_msgs, simulation_interfaces, visualization_msgs), built with the
+# The ROS interface packages under interfaces/ (tf2_msgs, simulation_interfaces), built with the
 # system's cmake and compiler into $(VENV); a stamp per package skips an unchanged one
 # (docs/development.md, "ROS interfaces").
 # A plain (non-editable) install: it alone puts the ament index marker and the node

@@ -28,6 +28,8 @@ NODE_EXECUTABLES = {
     "vehicle_odometry": "lce_car_ros.nodes.vehicle_odometry:main",
     "recorder": "lce_car_ros.nodes.recorder:main",
     "validator": "lce_car_ros.nodes.validator:main",
+    "tracker": "lce_car_ros.nodes.tracker:main",
+    "stand_in_car": "lce_car_ros.nodes.stand_in_car:main",
 }
 CLI = {"lce-car": "lce_car_ros.cli.main:main"}
 
@@ -81,7 +83,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*"]),
-    package_data={PACKAGE: ["py.typed", "nodes/fastdds_profile.xml"]},
+    package_data={PACKAGE: ["py.typed", "nodes/fastdds_profile.xml", "export/c/*.c", "export/c/*.h"]},
     data_files=data_files,
     install_requires=["setuptools"],
     zip_safe=False,

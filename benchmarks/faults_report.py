@@ -1,10 +1,15 @@
 """Runs each fault of the fault suite N times and prints the table of docs/faults.md.
 
-    PYTHONPATH=. .venv/bin/python benchmarks/faults_report.py [--runs 5] [--only sim,recorder,node,load]
+    PYTHONPATH=. .venv/bin/python benchmarks/faults_report.py [--runs 5] [--only sim,recorder,node,load,observer]
 
 Faults: the recording ``sim`` and the standalone recorder killed with SIGINT, SIGTERM and
 SIGKILL at a random point (seeded, printed); one node of a three-process twin SIGKILLed at a
-random exchange, then started again; the twin recorded with both cores kept busy. Loopback
+random exchange, then started again; the twin recorded with both cores kept busy; a standalone
+recorder SIGKILLed beside a paced ``sim --rtf 5`` (``observer``: the twin's rate before and
+after, the figure test/faults/test_observer_kill.py no longer asserts; not in the default set).
+The SIGKILL rows give the lost window and the steps lost more than 1 s before the kill, the
+figures test/faults/test_recorder_kill.py no longer asserts (issue 20: a wall time in a test is
+a speed claim). Loopback
 only; run i uses ROS_DOMAIN_ID 1 + i mod 9 (the tests use 10..99, the soak 101), so a killed
 run's lingering DDS participants never meet the next run. Prints one row per fault and the
 seeds; ``--json FILE`` also writes every outcome.
@@ -26,7 +31,7 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_DOMAIN_ID", "1")
 
-from test.faults.scenarios import kill_node, kill_recorder, kill_sim
+from test.faults.scenarios import kill_node, kill_observer, kill_recorder, kill_sim
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
 _run = 0
@@ -113,6 +118,20 @@ def _load_row(runs: int, outcomes: list[dict[str, object]]) -> list[str]:
             f"{same}/{runs} identical to the unloaded run |"]
 
 
+def _observer_rows(runs: int, outcomes: list[dict[str, object]]) -> list[str]:
+    rows = []
+    for _ in range(runs):
+        _domain()
+        with tempfile.TemporaryDirectory(prefix="lce_fault_") as tmp:
+            out = kill_observer(Path(tmp))
+        outcomes.append({"fault": "observer", **dataclasses.asdict(out)})
+        gone = f"{out.gone_after_s:.1f} s" if out.gone_after_s is not None else "not within 15 s"
+        ratio = out.rate_after / out.rate_before if out.rate_before > 0 else float("nan")
+        rows.append(f"| {os.getloadavg()[0]:.1f} | {out.rate_before:.1f} | {out.rate_after:.1f} | {ratio:.2f} | "
+                    f"{gone} | {out.stop_s:.2f} s, exit {out.exit_code} |")
+    return rows
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5)
@@ -147,6 +166,12 @@ def main() -> int:
         print("\n| load | runs | recorded data |")
         print("|---|---|---|")
         for row in _load_row(args.runs, outcomes):
+            print(row, flush=True)
+    if "observer" in only:
+        print("\n| load (1 min) | τ/s before the kill | τ/s in the 9 s after | after/before (goal ≥ 0.6) | "
+              "recorder left the graph after | SIGINT to exit |")
+        print("|---|---|---|---|---|---|")
+        for row in _observer_rows(args.runs, outcomes):
             print(row, flush=True)
     print(f"\n{time.monotonic() - started:.0f} s")
     if args.json:

@@ -16,6 +16,25 @@ warm-up (least squares, MB per hour) and judges it against ``--max-slope`` (1 MB
 
     PYTHONPATH=. .venv/bin/python benchmarks/soak.py --duration 1e6 --no-record --wall-s 600
 
+With ``--no-record`` the sim prints its status lines (``t = … τ``, every 2 s) and the soak reads
+them: the monitor's ring of ``SUMMARY_ROWS`` (2^18) exchanges has wrapped at the first line with
+t ≥ 2^18·Δ, and from then on the slope is taken (issue 20, item 11: the ring filling is ~17 MB
+of growth that is not a leak). Full, the ring drops its older half, and again every 2^17
+exchanges; between two trims the rows kept grow from 2^17 to 2^18, and with them what each status
+line computes over them; at a trim they halve. RSS is a sawtooth with that period (docs/faults.md,
+"Soak"), and a least-squares slope depends on where the window ends in it. The slopes of
+the lowest RSS at each trim and of the highest before it do not. ``--after-wrap-s S`` stops the
+sim S wall seconds after the wrap (``--wall-s`` stays a cap). It prints the wrap's wall time,
+each process's slope after the wrap and in the two halves of that window (does it level off?),
+the trim slopes, and the load average (1 min) seen over the run:
+
+    PYTHONPATH=. .venv/bin/python benchmarks/soak.py --duration 1e6 --no-record --after-wrap-s 3600 \
+        --wall-s 4800 [--processes]
+
+It also prints where the sim imports ``lce_car_ros`` from (a frozen copy: run the script from
+``git worktree add --detach DIR`` with ``PYTHONPATH=DIR``, and the sim and its node processes,
+which get the same ``PYTHONPATH`` and working directory, import from DIR).
+
 ``--no-record --in-process --wall-s W`` runs the same twin (composed, configured as ``lce-car sim``
 configures it) in this process instead, and splits the RSS slope: glibc's heap in use and free
 inside it (``mallinfo2``), Python's allocated blocks, and the twin's Python containers that grew
@@ -39,6 +58,7 @@ import ctypes
 import gc
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -46,12 +66,14 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import yaml
 from mcap.reader import make_reader
 
 from lce_car_ros.bag.cdr import float64_array
+from lce_car_ros.nodes.sim import SUMMARY_ROWS
 from test.faults.helpers import REPO, WHEEL_STEP, cmdline, descendants, expected_counts, rss_kib
 
 
@@ -68,8 +90,11 @@ def sample_memory(child: subprocess.Popen[bytes], every_s: float) -> dict[int, l
     start = time.monotonic()
     samples: dict[int, list[tuple[float, int]]] = {}
     roles: dict[int, str] = {}
+    loads: list[float] = []
+    sample_memory.loads = loads  # type: ignore[attr-defined]
     while child.poll() is None:
         now = time.monotonic() - start
+        loads.append(os.getloadavg()[0])
         for pid in descendants(child.pid):
             rss = rss_kib(pid)
             if rss is not None:
@@ -78,6 +103,72 @@ def sample_memory(child: subprocess.Popen[bytes], every_s: float) -> dict[int, l
         time.sleep(every_s)
     sample_memory.roles = roles  # type: ignore[attr-defined]
     return samples
+
+
+class StderrProgress:
+    """Reads the sim's stderr in a thread: the status lines' sim time, the wall time at which the
+    monitor's ring wrapped (the first line with t ≥ ``wrap_tau``), the other lines (the last 200).
+    With ``after_wrap_s`` > 0 it calls ``on_stop`` that many wall seconds after the wrap."""
+
+    def __init__(self, child: subprocess.Popen[bytes], started: float, wrap_tau: float, after_wrap_s: float) -> None:
+        self.child, self.started, self.wrap_tau, self.after_wrap_s = child, started, wrap_tau, after_wrap_s
+        self.wrapped_at: float | None = None
+        self.last_tau = 0.0
+        self.other: collections.deque[str] = collections.deque(maxlen=200)
+        self.lines: list[tuple[float, float]] = []  # (wall s, τ) of every status line
+        self.on_stop: Callable[[], None] | None = None
+        self.thread = threading.Thread(target=self._read, daemon=True)
+        self.thread.start()
+
+    def _read(self) -> None:
+        assert self.child.stderr is not None
+        for raw in self.child.stderr:
+            line = raw.decode(errors="replace")
+            m = STATUS.match(line)
+            if m is None:
+                self.other.append(line)
+                continue
+            self.last_tau = float(m.group(1))
+            now = time.monotonic() - self.started
+            self.lines.append((now, self.last_tau))
+            if self.wrapped_at is None and self.last_tau >= self.wrap_tau:
+                self.wrapped_at = now
+                print(f"soak: the ring wrapped by wall {now:.0f} s (t = {self.last_tau:.1f} τ); "
+                      f"load average {os.getloadavg()[0]:.2f}", flush=True)
+            if (self.wrapped_at is not None and self.after_wrap_s > 0 and now >= self.wrapped_at + self.after_wrap_s
+                    and self.on_stop is not None):
+                self.on_stop()
+
+
+def trim_walls(lines: list[tuple[float, float]], wrap_tau: float) -> list[float]:
+    """Wall s of each trim of the monitor's ring: full at 2^18 rows (``wrap_tau``) it drops its
+    older half, and so again every 2^17 exchanges (``wrap_tau / 2``): the first status line at or
+    past each trim's sim time (status lines come every 2 s)."""
+    out: list[float] = []
+    j = 0
+    for wall, tau in lines:
+        if tau >= wrap_tau * (1 + j / 2):
+            out.append(wall)
+            while tau >= wrap_tau * (1 + j / 2):
+                j += 1
+    return out
+
+
+def trim_slopes(series: list[tuple[float, int]], trims: list[float]) -> tuple[float | None, float | None]:
+    """Slopes [MB/h] of the lowest RSS around each trim (±10 s) and of the highest in the 30 s
+    before it: what the sawtooth between trims leaves as a trend, free of the phase of the
+    window's ends."""
+    lows, highs = [], []
+    for w in trims:
+        near = [rss for t, rss in series if w - 10 <= t <= w + 10]
+        before = [rss for t, rss in series if w - 30 <= t <= w + 2]
+        if near and before:
+            lows.append((w, min(near)))
+            highs.append((w, max(before)))
+    return slope_mb_per_hour(lows, 0.0), slope_mb_per_hour(highs, 0.0)
+
+
+STATUS = re.compile(r"^t = \s*([0-9.eE+-]+) τ")
 
 
 def growth(series: list[tuple[float, int]], warmup_s: float) -> tuple[int, int, int, float] | None:
@@ -163,7 +254,7 @@ def in_process(args: argparse.Namespace) -> int:
     os.environ.update({"ROS_DOMAIN_ID": str(args.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
     from lce_car_ros.core.errors import LceCarError  # noqa: PLC0415 - the twin only in this mode
     from lce_car_ros.core.schema import Parameters  # noqa: PLC0415
-    from lce_car_ros.nodes.sim import SUMMARY_ROWS, SimConfig, run_twin  # noqa: PLC0415
+    from lce_car_ros.nodes.sim import SimConfig, run_twin  # noqa: PLC0415
 
     libc = ctypes.CDLL("libc.so.6")
     libc.mallinfo2.restype = _MallInfo2
@@ -238,6 +329,8 @@ def main() -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the results as JSON to this new file")
     ap.add_argument("--no-record", action="store_true", help="run without a bag; judge the RSS slope")
     ap.add_argument("--wall-s", type=float, default=0.0, help="SIGINT the sim after this many wall s (0: never)")
+    ap.add_argument("--after-wrap-s", type=float, default=0.0, help="with --no-record: SIGINT the sim this many "
+                    "wall s after the monitor's ring wrapped (0: never)")
     ap.add_argument("--max-slope", type=float, default=1.0, help="allowed RSS slope, MB/hour (with --no-record)")
     ap.add_argument("--in-process", action="store_true", help="with --no-record: the twin in this process, the RSS "
                     "split into glibc heap in use / free, Python blocks and containers")
@@ -257,23 +350,34 @@ def main() -> int:
     env = {**os.environ, "PYTHONPATH": str(REPO), "ROS_DOMAIN_ID": str(args.domain),
            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
     cmd = [sys.executable, "-m", "lce_car_ros.cli.main", "sim", "--duration", repr(args.duration),
-           "--exchange-dt", repr(args.exchange_dt), "--quiet", "--json",
+           "--exchange-dt", repr(args.exchange_dt), *([] if args.no_record else ["--quiet"]), "--json",
            *(["--no-record"] if args.no_record else ["--bag", str(bag)])]
     if args.processes:
         cmd.append("--processes")
     print("soak: " + " ".join(cmd[2:]), flush=True)
+    where = subprocess.run([sys.executable, "-c", "import lce_car_ros; print(lce_car_ros.__file__)"], cwd=REPO,
+                           env=env, capture_output=True, text=True, check=False).stdout.strip()
+    print(f"soak: lce_car_ros imported from {where} (PYTHONPATH={REPO}, cwd {REPO}); "
+          f"{os.cpu_count()} CPUs, load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}", flush=True)
     started = time.monotonic()
     child = subprocess.Popen(cmd, cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    if args.wall_s > 0:
-        def interrupt() -> None:
-            if child.poll() is None:
-                child.send_signal(signal.SIGINT)
+    wrap_tau = SUMMARY_ROWS * args.exchange_dt
+    progress = StderrProgress(child, started, wrap_tau, args.after_wrap_s if args.no_record else 0.0)
 
+    def interrupt() -> None:
+        if child.poll() is None:
+            child.send_signal(signal.SIGINT)
+
+    progress.on_stop = interrupt
+    if args.wall_s > 0:
         stopper = threading.Timer(args.wall_s, interrupt)
         stopper.daemon = True
         stopper.start()
     samples = sample_memory(child, args.sample_s)
-    out, err = child.communicate()
+    out = child.stdout.read() if child.stdout is not None else b""
+    child.wait()
+    progress.thread.join(timeout=10)
+    err = "".join(progress.other).encode()
     wall = time.monotonic() - started
     roles: dict[int, str] = getattr(sample_memory, "roles", {})
     ok = child.returncode == 0
@@ -285,7 +389,51 @@ def main() -> int:
         print(f"exchanges {summary['exchanges']}, {summary['tau_per_wall_s']:.1f} τ/s, pattern {summary['pattern']}, "
               f"v̄ {summary['mean_speed']:.6g}")
     results: dict[str, object] = {"command": " ".join(cmd[2:]), "wall_s": wall, "exit": child.returncode,
-                                  "summary": summary, "memory": [], "bag_problems": []}
+                                  "summary": summary, "memory": [], "bag_problems": [], "imported_from": where,
+                                  "series": {f"{roles.get(pid, '?')} {pid}": v for pid, v in samples.items()},
+                                  "status_lines": progress.lines}
+    loads: list[float] = list(getattr(sample_memory, "loads", []))
+    if loads:
+        print(f"load average (1 min) over the run: min {min(loads):.2f}, mean {sum(loads) / len(loads):.2f}, "
+              f"max {max(loads):.2f} ({os.cpu_count()} CPUs)")
+        results["load_1min"] = {"min": min(loads), "mean": sum(loads) / len(loads), "max": max(loads)}
+    if args.no_record:
+        wrapped = progress.wrapped_at
+        if wrapped is None:
+            last = progress.last_tau
+            print(f"the ring ({SUMMARY_ROWS} exchanges, t = {wrap_tau:g} τ) did not wrap: last status line "
+                  f"t = {last:g} τ; slopes after the warm-up only, not the goal's window")
+        else:
+            print(f"the ring ({SUMMARY_ROWS} exchanges) wrapped at wall {wrapped:.0f} s (first status line with "
+                  f"t ≥ {wrap_tau:g} τ); {wall - wrapped:.0f} wall s after it, to t = {progress.last_tau:.0f} τ")
+            results["wrapped_at_wall_s"] = wrapped
+            results["wall_s_after_wrap"] = wall - wrapped
+            trims = trim_walls(progress.lines, wrap_tau)
+            results["trims_wall_s"] = trims
+            print(f"the ring was trimmed {len(trims)} times (the first at the wrap, then every {SUMMARY_ROWS // 2} "
+                  "exchanges)")
+            print("\nresident memory after the wrap (slope: least squares over the samples after it; "
+                  "first and second half of that window; the lowest RSS at each trim and the highest before it)")
+            print(f"{'process':18s} {'pid':>7s} {'samples':>7s} {'at wrap':>11s} {'final':>10s} "
+                  f"{'slope MB/h':>11s} {'1st half':>9s} {'2nd half':>9s} {'at trims':>9s} {'pre-trim':>9s}")
+            for pid, series in sorted(samples.items()):
+                after = [(t, rss) for t, rss in series if t >= wrapped]
+                slope = slope_mb_per_hour(after, 0.0)
+                if slope is None:
+                    continue
+                mid = after[0][0] + (after[-1][0] - after[0][0]) / 2
+                halves = [slope_mb_per_hour([x for x in after if x[0] < mid], 0.0),
+                          slope_mb_per_hour([x for x in after if x[0] >= mid], 0.0)]
+                good = slope < args.max_slope
+                results.setdefault("after_wrap", []).append(  # type: ignore[attr-defined]
+                    {"process": roles.get(pid, "?"), "pid": pid, "samples": len(after), "at_wrap_kib": after[0][1],
+                     "final_kib": after[-1][1], "slope_mb_per_hour": slope, "halves_mb_per_hour": halves})
+                by_trim = trim_slopes(after, trims)
+                results["after_wrap"][-1]["trim_slopes_mb_per_hour"] = by_trim  # type: ignore[index]
+                shown = " ".join(f"{h:9.2f}" if h is not None else f"{'-':>9s}" for h in (*halves, *by_trim))
+                print(f"{roles.get(pid, '?'):18s} {pid:7d} {len(after):7d} {after[0][1] / 1024:7.1f} MiB "
+                      f"{after[-1][1] / 1024:6.1f} MiB {slope:11.2f} {shown}{'' if good else '  <-- over the goal'}")
+                ok = ok and good
     print(f"\nresident memory (VmRSS; warm-up {args.warmup_s:g} s, then peak vs first sample after it)")
     print(f"{'process':18s} {'pid':>7s} {'samples':>7s} {'at warm-up end':>15s} {'peak':>10s} {'final':>10s} "
           f"{'growth':>8s} {'slope MB/h':>11s}")
@@ -298,7 +446,8 @@ def main() -> int:
         results["memory"].append({"process": roles.get(pid, "?"), "pid": pid, "samples": len(series),  # type: ignore[attr-defined]
                                   "baseline_kib": base, "peak_kib": peak, "final_kib": final, "growth": rel,
                                   "slope_mb_per_hour": slope})
-        good = (slope is not None and slope < args.max_slope) if args.no_record else rel < args.max_growth
+        good = (args.no_record and progress.wrapped_at is not None) or (
+            (slope is not None and slope < args.max_slope) if args.no_record else rel < args.max_growth)
         flag = "" if good else "  <-- over the limit"
         shown = f"{slope:11.2f}" if slope is not None else f"{'-':>11s}"
         print(f"{roles.get(pid, '?'):18s} {pid:7d} {len(series):7d} {base / 1024:12.1f} MiB {peak / 1024:6.1f} MiB "

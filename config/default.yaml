@@ -24,7 +24,7 @@
     mass_ratio: 1.5
     # L0 [L_i] a finite number in [0, 1000]: Distance from the ball to the turntable centre, L0 / L_i (Table 1: 2–4).
     ball_offset: 2.5
-    # n [1] an integer in [1, 64]: Number of tubes, evenly spaced at φ_i = 2π(i−1)/n.
+    # n [1] an integer in [1, 64]: Number of tubes, evenly spaced at φ_i = 2πi/n (i = 0..n−1).
     tube_count: 2
     # θ(0) [rad] a finite number in [-6.283185307179586, 6.283185307179586]: Wheel angle at t = 0, clockwise positive (eq. 18: 1.75π).
     initial_angle: 5.497787143782138

@@ -20,6 +20,8 @@ echo "== ruff"
 "$VENV/bin/ruff" check lce_car_ros test benchmarks setup.py || status=1
 echo "== mypy (strict on the core)"
 "$VENV/bin/mypy" || status=1
+echo "== docs (scripts/check_docs.py: links, sections, options, README's commands)"
+"$VENV/bin/python" scripts/check_docs.py --venv "$VENV" || status=1
 echo "== pytest"
 "$VENV/bin/python" -m pytest "$@"
 rc=$?

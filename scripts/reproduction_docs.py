@@ -41,6 +41,15 @@ def _v(name: str, v: float) -> str:
     return f"{v / PI:.4g}π" if name == "illumination_angle" else f"{v:.5g}"
 
 
+def _pm(name: str, t: dict) -> str:
+    """A bisected value with its ± (half its final bracket: 1e-3 of the range, coarser than the
+    continuation's 1e-7 relative)."""
+    half = 0.5 * abs(t["above"] - t["below"])
+    if name == "illumination_angle":
+        return f"{t['value'] / PI:.4g}π ± {half / PI:.1e}π"
+    return f"{t['value']:.5g} ± {half:.1e}"
+
+
 def before_after(results: dict) -> str:
     rows = []
     bis = {(r["name"], r["initial"]): r for r in results["bisection"]}
@@ -52,7 +61,7 @@ def before_after(results: dict) -> str:
             if c is not None:
                 kinds.append(f"{_v(name, c['value'])} ({c['kind']})")
         after = ", ".join(kinds) or "none in range"
-        cells = [", ".join(_v(name, t["value"]) for t in bis[(name, ic)]["critical"]) or "none"
+        cells = [", ".join(_pm(name, t) for t in bis[(name, ic)]["critical"]) or "none"
                  for ic in ("paper", "rest")]
         claimed = ", ".join(_v(name, v) for v in bis[(name, "paper")]["claimed"])
         rows.append(f"| {name} | {paper_ic} | {rest} | {after} | {cells[0]} | {cells[1]} | {claimed} |")
@@ -72,13 +81,13 @@ def main(argv: list[str]) -> int:
     for png in sorted([*src.glob("*.png"), *src.glob("*.gif")]):
         shutil.copy2(png, FIGURES / png.name)
     body = report.split("\n", 1)[1]  # drop the report's title
-    body = re.sub(r"\]\(([\w.-]+\.png)\)", r"](reproduction/\1)", body)
+    body = re.sub(r"\]\(([\w.-]+\.(?:png|gif))\)", r"](reproduction/\1)", body)  # the GIFs too
     body = re.sub(r"^## ", "### ", body, flags=re.MULTILINE)
     preamble = (DOCS / "reproduction_preamble.md").read_text(encoding="utf-8")
     text = (preamble + before_after(results) + "\n\n## The report of one converged run\n\n"
             f"Made by `lce-car reproduce` ({results['wall_s']:.0f} s wall for this run).\n" + body)
     (DOCS / "reproduction.md").write_text(text, encoding="utf-8")
-    print(f"wrote {DOCS / 'reproduction.md'} and {len(list(FIGURES.glob('*.png')))} files")
+    print(f"wrote {DOCS / 'reproduction.md'} and {len(list(FIGURES.iterdir()))} files")
     return 0
 
 

@@ -11,10 +11,19 @@ from pathlib import Path
 from typing import IO
 
 import pytest
+from hypothesis import settings
 
 from lce_car_ros.nodes._dds import apply_defaults
 
 REPO = Path(__file__).resolve().parent.parent
+
+# Property tests draw the same examples on every run ("suite", the default), so that make test and
+# CI pass or fail on the code and not on the draw; a case a random draw once found is pinned with
+# @example (test_reference_events.py). LCE_HYPOTHESIS_PROFILE=explore draws new examples, and keeps
+# the failures it finds in .hypothesis/ to replay them.
+settings.register_profile("suite", derandomize=True, database=None)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile(os.environ.get("LCE_HYPOTHESIS_PROFILE", "suite"))
 
 # Loopback only, for this process and every child it starts.
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

@@ -85,3 +85,20 @@ def test_installed_launcher_runs_with_the_prefix_python(repo, tmp_path):
     proc = subprocess.run([str(exe), "--help"], env=env, capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 0, proc.stderr
     assert "usage" in proc.stdout.lower()
+
+
+def test_every_ros_interface_package_the_code_imports_is_an_exec_depend(repo):
+    """rosdep installs what package.xml names: each `X.msg`/`X.srv`/`X.action` import of the
+    package (tf2_msgs, visualization_msgs, simulation_interfaces, ... ) is an exec_depend."""
+    imported = set()
+    for path in (repo / PACKAGE).rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = [node.module] if isinstance(node, ast.ImportFrom) and node.module else \
+                [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            for name in names:
+                parts = name.split(".")
+                if len(parts) >= 2 and parts[1] in ("msg", "srv", "action"):
+                    imported.add(parts[0])
+    deps = {e.text for e in ET.parse(repo / "package.xml").getroot().findall("exec_depend")}
+    assert {"tf2_msgs", "visualization_msgs", "simulation_interfaces"} <= imported
+    assert imported <= deps, sorted(imported - deps)

@@ -5,7 +5,9 @@
   <version>1.5.1</version>
   <description>
     The part of the ROS simulation_interfaces standard (Jazzy branch) that the twin serves:
-    simulator features, reset, stepping, simulation state and the SimulateSteps action, written
+    simulator features, reset, stepping, simulation state, the SimulateSteps action and the
+    entity services (GetEntities, GetEntityInfo, GetEntityState, SetEntityState,
+    GetEntitiesStates with their messages), written
     from the published definitions so that they can be built where no ROS distribution is
     installed. On a machine with ROS 2, the system's simulation_interfaces is preferred.
   </description>
@@ -16,6 +18,8 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>builtin_interfaces</depend>
+  <depend>geometry_msgs</depend>
+  <depend>std_msgs</depend>
   <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>

@@ -472,7 +472,7 @@ def load_run(path: str | Path) -> RecordedRun:
         return [a for a in arrays if not resets or (a.ndim == 1 and a.shape[0] > REV_V and a[REV_V] >= rev_v)]
 
     custom = bag.custom_data
-    run_info: dict[str, Any] = _json(custom.get(RUN_KEY)) or {}
+    run_info = _run_info(where, custom.get(RUN_KEY))
     repaired = _json(custom.get(REPAIR_KEY))
 
     ignored, by_topic, publishers = foreign_counts(bag)
@@ -538,13 +538,32 @@ def load_run(path: str | Path) -> RecordedRun:
     coverage = Coverage(
         exchanges=exchanges,
         t_end=float(trajectory.samples[-1, 0]),
-        planned_t_end=float(planned) if isinstance(planned, (int, float)) else None,
+        planned_t_end=None if planned is None else float(planned),
         repaired=repaired if isinstance(repaired, dict) else None,
         messages=len(bag.messages),
     )
     series = _series(bag, trajectory, parameters, changes, exchanges, k0)
     return RecordedRun(Path(where), parameters, changes, exchange_dt, substep, run_info, trajectory, coverage, series,
                        gaps, foreign, resets, start)
+
+
+def _run_info(where: str, text: str | None) -> dict[str, Any]:
+    """The recorder's run info (custom_data ``lce_car_ros.run``), {} when absent; a value that is
+    not the JSON object the recorder writes, or whose duration / exchange_dt is not a finite
+    number >= 0, is named and refused (it used to drop the planned duration silently)."""
+    if text is None:
+        return {}
+    info = _json(text)
+    allowed = "allowed: the JSON object the recorder writes, e.g. {\"duration\": 200.0, \"exchange_dt\": 0.05}"
+    if not isinstance(info, dict):
+        raise BagError(f"{where}: custom_data {RUN_KEY} {shown(text)}: not a JSON object; {allowed}")
+    for key in ("duration", "exchange_dt"):
+        value = info.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))
+                                  or not math.isfinite(value) or value < 0):
+            raise BagError(f"{where}: custom_data {RUN_KEY}: {key} {shown(value)}; allowed: a finite number >= 0 "
+                           "(τ), or no such key")
+    return info
 
 
 def _json(text: str | None) -> Any:

@@ -13,6 +13,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -115,22 +116,89 @@ def plot_basin(m: BasinMap, path: str | Path) -> Path:
     return _save(fig, Path(path))
 
 
+def fine_window(values: Sequence[float], share: float = 1e-3) -> tuple[float, float] | None:
+    """The span of the values stepped finer than ``share`` of the whole range (a fine step near an
+    end), or None if the step is uniform-ish."""
+    v = np.sort(np.unique(np.asarray(values, dtype=float)))
+    if v.size < 3:
+        return None
+    fine = np.flatnonzero(np.diff(v) < share * (v[-1] - v[0]))
+    if fine.size == 0:
+        return None
+    return float(v[fine[0]]), float(v[fine[-1] + 1])
+
+
+def last_rolling(part: Sequence[tuple[float, Attractor]]) -> float | None:
+    """The last value of a leg at which the attractor still rolls (converged), before the first static one."""
+    last = None
+    for v, a in part:
+        if a.converged and a.pattern is Pattern.SELF_PROPULSION:
+            last = v
+        elif a.converged and a.pattern is Pattern.STATIC and last is not None:
+            return last
+    return last
+
+
+def _draw_legs(ax: Any, h: HysteresisSweep, window: tuple[float, float] | None, ms: float) -> None:
+    first, last = h.forward[0][0], h.forward[-1][0]
+    for part, style, label in ((h.forward, "o-", f"from {first:.3g} to {last:.3g}"),
+                               (h.backward, "s--", f"back to {first:.3g}")):
+        pts = [(v, a) for v, a in part if window is None or window[0] <= v <= window[1]]
+        xs: list[float] = []
+        ys: list[float] = []
+        for k, (v, a) in enumerate(pts):
+            if k and a.pattern is not pts[k - 1][1].pattern:  # break the line where the pattern changes
+                xs.append(math.nan)
+                ys.append(math.nan)
+            xs.append(v)
+            ys.append(a.mean_speed if a.converged else math.nan)
+        ax.plot(xs, ys, style, ms=ms, label=label)
+    two = [(v, a.mean_speed) for v, a in h.forward
+           if a.converged and a.cycles == 2 and (window is None or window[0] <= v <= window[1])]
+    if two:
+        ax.plot([v for v, _ in two], [y for _, y in two], "o", mfc="none", color="C3", ms=ms + 3,
+                label="period 2 (after the flip)")
+
+
 def plot_hysteresis(h: HysteresisSweep, path: str | Path) -> Path:
+    """v̄ of each leg's attractors; where the values are stepped finely near an end, an inset
+    zooms on that span (period-2 attractors marked) and the last rolling value is named."""
+    from matplotlib.ticker import MaxNLocator  # noqa: PLC0415
+
     from lce_car_ros.analysis.bifurcation import axis_label  # noqa: PLC0415
     from lce_car_ros.analysis.report import _pyplot, _save  # noqa: PLC0415
 
     plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4))
-    first, last = h.forward[0][0], h.forward[-1][0]
-    for part, style, label in ((h.forward, "o-", f"from {first:.3g} to {last:.3g}"),
-                               (h.backward, "s--", f"back to {first:.3g}")):
-        xs = [v for v, _ in part]
-        ys = [a.mean_speed if a.converged else math.nan for _, a in part]
-        ax.plot(xs, ys, style, ms=4, label=label)
-    for v in h.bistable_values():
-        ax.axvline(v, color="C2", alpha=0.15, lw=6)
+    fig, ax = plt.subplots(figsize=(8, 4.6))
+    _draw_legs(ax, h, None, 4)
+    bistable = set(h.bistable_values())
+    ordered = sorted(v for v, _ in h.forward)
+    run: list[float] = []
+    for v in [*ordered, math.nan]:  # one shaded span per run of neighbouring bistable values
+        if v in bistable:
+            run.append(v)
+        elif run:
+            ax.axvspan(min(run), max(run), color="C2", alpha=0.12, lw=0)
+            run = []
+    window = fine_window([v for v, _ in h.forward])
+    end = last_rolling(h.forward)
+    if window is not None:
+        inset = ax.inset_axes((0.08, 0.42, 0.42, 0.5))
+        _draw_legs(inset, h, window, 3)
+        step = float(np.min(np.diff(np.sort([v for v, _ in h.forward if window[0] <= v <= window[1]]))))
+        title = f"zoom: step {step:.1g}"
+        if end is not None and window[0] <= end <= window[1]:
+            inset.axvline(end, color="k", lw=0.6, ls=":")
+            title += f"; last rolling {end:.6g}"
+        inset.set_title(title, fontsize=7)
+        inset.tick_params(labelsize=6)
+        inset.ticklabel_format(axis="x", useOffset=False)
+        inset.xaxis.set_major_locator(MaxNLocator(4))
+        inset.legend(fontsize=5.5, loc="center right")
+        ax.indicate_inset_zoom(inset, edgecolor="0.4")
     ax.set(xlabel=axis_label(h.name), ylabel="v̄ of the attractor (L_i/τ)",
-           title="Hysteresis: each run starts from the previous run's attractor (green: bistable)")
-    ax.legend(fontsize=8)
+           title="Hysteresis: each run starts from the previous run's attractor (green: bistable)\n"
+                 "lines broken where the pattern changes")
+    ax.legend(fontsize=8, loc="lower right")
     fig.tight_layout()
     return _save(fig, Path(path))

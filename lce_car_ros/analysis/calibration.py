@@ -39,8 +39,13 @@ __all__ = ["Claim"]
 
 NET_WORK_CLAIM = 0.236
 NET_WORK_REL = 0.10
-DEFAULT_MASS_RATIOS = (0.5, 1.0, 1.5, 2.5)
-DEFAULT_OFFSETS = (2.0, 2.5, 4.0)
+# The fit's grid, fixed before the fit was run on it (issue 18 item 6) by a rule that knows
+# nothing of the defaults: M = M_wheel/m_ball, which the paper never gives, on a doubling grid
+# around equal masses; L0 on Table 1's range 2–4 (0.04–0.08 m over L_i = 0.02 m), its ends and
+# middle. The defaults (M = 1.5, L0 = 2.5) are not on it and no point was moved to reach them;
+# the previous grid had had L0 = 3 replaced by 2.5 to contain them.
+DEFAULT_MASS_RATIOS = (0.5, 1.0, 2.0, 4.0)
+DEFAULT_OFFSETS = (2.0, 3.0, 4.0)
 MAX_GRID = 400
 # Continued at every grid point; α, k_l and k_s follow from T0 (the x_max collapse).
 FIT_NAMES = ("gravity", "limit_temperature", "wheel_radius", "damping", "rolling_resistance", "illumination_angle")
@@ -193,6 +198,18 @@ def leave_one_out(points: Sequence[GridPoint]) -> list[LeftOut]:
         full = next(g for g in points if (g.mass_ratio, g.ball_offset) == (chosen.mass_ratio, chosen.ball_offset))
         out.append(LeftOut(c.key, chosen.mass_ratio, chosen.ball_offset, full.claim(c.key).agrees))
     return out
+
+
+def agreement(points: Sequence[GridPoint]) -> dict[str, tuple[tuple[float, float], ...]]:
+    """For each fitted claim, the grid points (M, L0) where it agrees (the leave-one-out's data)."""
+    return {c.key: tuple((g.mass_ratio, g.ball_offset) for g in points if g.claim(c.key).agrees)
+            for c in points[0].claims}
+
+
+def is_rolls_check(c: Claim) -> bool:
+    """A ``rolls:`` check (the paper draws a limit cycle there): one-sided, and passed by the base
+    case almost whatever M and L0 are, so it is reported apart from the scored claims."""
+    return c.key.startswith("rolls:")
 
 
 def out_of_sample(p: Parameters, runner: Runner, trend_count: int = 11) -> list[Claim]:

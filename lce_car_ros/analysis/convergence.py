@@ -174,6 +174,74 @@ def convergence_study(
     )
 
 
+SMOOTH_STEPS = (0.4, 0.2, 0.1, 0.05)
+SMOOTH_T_END = 30.0
+
+
+@dataclass(frozen=True)
+class SmoothOrder:
+    """rk4 against the reference where nothing switches: θ0 = 2π (each tube's two edges coincide,
+    its zone never changes), over a time in which the wheel does not stop: RK4's own order."""
+
+    steps: tuple[float, ...]
+    errors: tuple[float, ...]  # max |Δ| over θ, ω, T at t_end
+    order: float
+    stops: int  # stops in the reference run (0: nothing but the smooth ODE was integrated)
+
+
+def smooth_order(parameters: Parameters | None = None, steps: Sequence[float] = SMOOTH_STEPS,
+                 t_end: float = SMOOTH_T_END) -> SmoothOrder:
+    """The order of rk4 away from events: the same model with θ0 = 2π (no zone switch) over
+    ``t_end`` [τ], every step dividing ``t_end``."""
+    p = (parameters or Parameters()).replace(illumination_angle=2.0 * math.pi)
+    ref = get_solver("reference").solve(p, RunSettings(t_end=t_end, dt=min(steps), sample_dt=t_end / 10))
+    ref_state = _final_state(ref.samples)
+    errors = []
+    for dt in steps:
+        tr = get_solver("rk4").solve(p, RunSettings(t_end=t_end, dt=float(dt), sample_dt=t_end / 10))
+        errors.append(float(np.max(np.abs(np.subtract(_final_state(tr.samples), ref_state)))))
+    stops = int(np.sum(ref.events[:, 1] == 2)) if ref.events.size else 0  # EventKind.STOP
+    return SmoothOrder(tuple(float(v) for v in steps), tuple(errors), fit_order(steps, errors), stops)
+
+
+@dataclass(frozen=True)
+class EventTiming:
+    """rk4's zone switches against the reference's exact edge times, at one step ``dt``."""
+
+    dt: float
+    matched: int  # zone events compared (the same tube and kind, in order)
+    max_delay: float  # max |t_rk4 − t_ref| [τ] over them
+    mean_delay: float
+
+
+def event_timing(parameters: Parameters | None = None, steps: Sequence[float] = DEFAULT_STEPS,
+                 t_end: float = DEFAULT_T_END) -> tuple[EventTiming, ...]:
+    """The accuracy check that sees zone timing: each rk4 zone entry or exit against the
+    reference's at the same tube and kind (in order of occurrence). rk4 switches a zone at the
+    first step start past the edge, so the delay is up to one step: O(dt), the first order of
+    the state error. (The energy residual cannot see this: it checks that the work integrals
+    are taken in the same stages as the motion, i.e. the bookkeeping, whatever the zone timing.)"""
+    p = parameters or Parameters()
+    ref = get_solver("reference").solve(p, RunSettings(t_end=t_end, dt=min(steps), sample_dt=t_end / 10))
+
+    def zone_events(events: np.ndarray) -> list[tuple[int, int, float]]:
+        return [(int(e[1]), int(e[2]), float(e[0])) for e in events if int(e[1]) in (0, 1)]  # ENTER, EXIT
+
+    exact = zone_events(ref.events)
+    rows = []
+    for dt in steps:
+        tr = get_solver("rk4").solve(p, RunSettings(t_end=t_end, dt=float(dt), sample_dt=t_end / 10))
+        delays = []
+        for a, b in zip(zone_events(tr.events), exact, strict=False):
+            if a[:2] != b[:2]:
+                break  # the sequences part: no later pairing means anything
+            delays.append(abs(a[2] - b[2]))
+        count = len(delays)
+        rows.append(EventTiming(float(dt), count, max(delays, default=math.nan),
+                                float(np.mean(delays)) if delays else math.nan))
+    return tuple(rows)
+
+
 def convergence_table(study: ConvergenceStudy) -> str:
     """Markdown: one row per step, the real errors beside the "halve the step" estimate."""
     head = (f"| dt | state error at t = {study.t_end:g} (max over θ, ω, T) | window v̄ over t ∈ "

@@ -58,6 +58,7 @@ FloatArray = npt.NDArray[np.float64]
 
 TWO_PI = 2.0 * math.pi
 DEFAULT_CYCLES = 4  # cycles shown in the time-series windows
+STOP_MARGIN = 1.25  # a run that stops is shown to this multiple of its stop time (if shorter than the run)
 STRIP_BINS = 1500  # envelope bins of a whole-run strip
 
 # Axis labels in the paper's symbols (mathtext), all dimensionless.
@@ -351,10 +352,35 @@ def save_png(fig: Any, path: str | Path) -> Path:
 def window_start(data: FigureData, cycles: int = DEFAULT_CYCLES) -> float:
     """t̄ at which the last ``cycles`` whole cycles begin; the run's start if it has fewer or
     is no longer rolling (then the whole run is the window)."""
+    return window(data, cycles)[0]
+
+
+def window(data: FigureData, cycles: int = DEFAULT_CYCLES) -> tuple[float, float]:
+    """(start, end) of the time-series window: the last ``cycles`` whole cycles of a rolling run
+    (from the forward zone entry ``cycles`` before the last one to the last one, so exactly
+    ``cycles`` cycles, no trailing part); for a run that stops (:func:`stop_time`), from its
+    start to :data:`STOP_MARGIN` times its stop, so the decay is not a vertical line on the whole
+    run's axis; otherwise the whole run."""
     if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
         raise LceCarError(f"cycles: got {str(cycles)[:20]}; allowed: an integer >= 1")
     b = data.boundaries
-    return float(b[-cycles - 1, 0]) if data.rolling and b.shape[0] > cycles else float(data.t[0])
+    t0, t1 = float(data.t[0]), float(data.t[-1])
+    if data.rolling and b.shape[0] > cycles:
+        return float(b[-cycles - 1, 0]), float(b[-1, 0])
+    stop = stop_time(data)
+    if stop is not None and t0 + STOP_MARGIN * (stop - t0) < t1:
+        return t0, t0 + STOP_MARGIN * (stop - t0)
+    return t0, t1
+
+
+def stop_time(data: FigureData) -> float | None:
+    """t̄ from which the wheel is at rest to the end of the run (ω = 0 in every later sample),
+    or None if it still moves at the end."""
+    moving = np.flatnonzero(data.omega != 0.0)
+    if moving.size == 0:
+        return float(data.t[0])
+    last = int(moving[-1])
+    return None if last == data.t.shape[0] - 1 else float(data.t[last + 1])
 
 
 def broken(x: FloatArray, y: FloatArray, period: float) -> tuple[FloatArray, FloatArray]:
@@ -377,12 +403,12 @@ def envelope(t: FloatArray, y: FloatArray, bins: int = STRIP_BINS) -> tuple[Floa
     return centre[keep], lo[keep], hi[keep]
 
 
-def _strip(ax: Any, data: FigureData, ys: Sequence[FloatArray], start: float) -> None:
+def _strip(ax: Any, data: FigureData, ys: Sequence[FloatArray], span: tuple[float, float]) -> None:
     """The whole run as an envelope, the window shaded."""
     for j, y in enumerate(ys):
         c, lo, hi = envelope(data.t, y)
         ax.fill_between(c, lo, hi, color=f"C{j}", alpha=0.5, lw=0.3)
-    ax.axvspan(start, float(data.t[-1]), color="0.5", alpha=0.25, lw=0)
+    ax.axvspan(span[0], span[1], color="0.5", alpha=0.25, lw=0)
     ax.set_xlim(float(data.t[0]), float(data.t[-1]))
     ax.set_xlabel(T_LABEL, fontsize=7)
     ax.tick_params(labelsize=6)
@@ -391,10 +417,10 @@ def _strip(ax: Any, data: FigureData, ys: Sequence[FloatArray], start: float) ->
 
 def _time_panel(
     fig: Any, main_spec: Any, strip_spec: Any | None, data: FigureData, ys: Sequence[FloatArray],
-    labels: Sequence[str], ylabel: str, title: str, start: float,
+    labels: Sequence[str], ylabel: str, title: str, span: tuple[float, float],
 ) -> list[Any]:
     ax = fig.add_subplot(main_spec)
-    w = data.t >= start
+    w = (data.t >= span[0]) & (data.t <= span[1])
     for j, (y, name) in enumerate(zip(ys, labels, strict=True)):
         ax.plot(data.t[w], y[w], lw=1.0, color=f"C{j}", label=name)
     ax.set(xlabel=T_LABEL, ylabel=ylabel, title=title)
@@ -403,13 +429,23 @@ def _time_panel(
     axes = [ax]
     if strip_spec is not None:
         strip = fig.add_subplot(strip_spec)
-        _strip(strip, data, ys, start)
+        _strip(strip, data, ys, span)
         axes.append(strip)
     return axes
 
 
-def _zoomed(data: FigureData, start: float) -> bool:
-    return start > float(data.t[0])
+def _zoomed(data: FigureData, span: tuple[float, float]) -> bool:
+    return span[0] > float(data.t[0]) or span[1] < float(data.t[-1])
+
+
+def _span_text(data: FigureData, span: tuple[float, float], cycles: int) -> str:
+    """What the time-series window shows, for the panel's title."""
+    if not _zoomed(data, span):
+        return "whole run"
+    if span[0] > float(data.t[0]):
+        return f"last {cycles} cycles"
+    stop = stop_time(data)
+    return f"to its stop (t̄ = {stop:.3g})"
 
 
 def _tubes(data: FigureData, values: FloatArray) -> tuple[list[FloatArray], list[str]]:
@@ -437,19 +473,18 @@ def draw_fig2(runs: Sequence[FigureData], cycles: int = DEFAULT_CYCLES) -> Any:
     grid = fig.add_gridspec(2 * len(runs), 2, height_ratios=[3.2, 1.0] * len(runs), hspace=0.55, wspace=0.3)
     letters = "abcdefghijklmnop"
     for r, d in enumerate(runs):
-        start = window_start(d, cycles)
-        zoomed = _zoomed(d, start)
-        span = "whole run" if not zoomed else f"last {cycles} cycles"
+        span = window(d, cycles)
+        zoomed = _zoomed(d, span)
         a, b = letters[2 * r], letters[2 * r + 1]
         main_spec = grid[2 * r, 0] if zoomed else grid[2 * r: 2 * r + 2, 0]
         _time_panel(fig, main_spec, grid[2 * r + 1, 0] if zoomed else None, d, [d.speed], [""],
-                    SPEED_LABEL, f"({a}) {d.label}: time course, {span}", start)
+                    SPEED_LABEL, f"({a}) {d.label}: time course, {_span_text(d, span, cycles)}", span)
         ax = fig.add_subplot(grid[2 * r: 2 * r + 2, 1])
         n = d.parameters.tube_count
-        if zoomed:
+        if zoomed and span[0] > float(d.t[0]):
             cycle = TWO_PI / n
-            steady = d.t >= start
-            x, y = broken(d.theta[~steady], d.omega[~steady], cycle)
+            steady = (d.t >= span[0]) & (d.t <= span[1])
+            x, y = broken(d.theta[d.t < span[0]], d.omega[d.t < span[0]], cycle)
             ax.plot(x, y, lw=0.4, color="0.75", label="transient")
             x, y = broken(d.theta[steady], d.omega[steady], cycle)
             ax.plot(x, y, lw=1.2, color="C3", label=f"last {cycles} cycles")
@@ -474,9 +509,9 @@ def draw_fig3(data: FigureData, cycles: int = DEFAULT_CYCLES) -> Any:
     plt = pyplot()
     fig = plt.figure(figsize=(11, 13))
     grid = fig.add_gridspec(5, 2, height_ratios=[3.2, 3.2, 1.0, 3.2, 1.0], hspace=0.6, wspace=0.3)
-    start = window_start(data, cycles)
-    zoomed = _zoomed(data, start)
-    span = f"last {cycles} cycles" if zoomed else "whole run"
+    span_t = window(data, cycles)
+    zoomed = _zoomed(data, span_t)
+    span = _span_text(data, span_t, cycles)
     rev = _angle_window(data)
 
     for col, (y, symbol, letter) in enumerate(((data.drive_torque, DRIVE_SYMBOL, "a"),
@@ -490,12 +525,12 @@ def draw_fig3(data: FigureData, cycles: int = DEFAULT_CYCLES) -> Any:
 
     rope, names = _tubes(data, data.rope_length)
     _time_panel(fig, grid[1, 0], grid[2, 0] if zoomed else None, data, rope, names, LENGTH_LABEL,
-                f"(c) rope length, {span}", start)
+                f"(c) rope length, {span}", span_t)
     _time_panel(fig, grid[1, 1], grid[2, 1] if zoomed else None, data, [data.speed], [""], SPEED_LABEL,
-                f"(d) self-propulsion speed, {span}", start)
+                f"(d) self-propulsion speed, {span}", span_t)
     tension, names = _tubes(data, data.tension)
     _time_panel(fig, grid[3, 0], grid[4, 0] if zoomed else None, data, tension, names, TENSION_LABEL,
-                f"(e) rope tension, {span}", start)
+                f"(e) rope tension, {span}", span_t)
     ax = fig.add_subplot(grid[3:5, 1])
     for j, (y, name) in enumerate(zip(tension, names, strict=True)):
         x, yy = broken(data.theta[rev], y[rev], TWO_PI)

@@ -25,6 +25,7 @@ from lce_car_ros.core.schema import Parameters
 T0_RANGE = (0.0, 1.5)
 ALPHA_RANGE = (0.01, 0.35)
 MAX_POINTS = 250_000
+CURVE_POINTS = 81  # α values of the drawn eq. (21) curves
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,10 @@ class PhaseDiagram:
     printed_t0: tuple[float, ...]  # eq. (21) as printed, per alpha
     simulated_t0: dict[str, tuple[float, ...]]  # initial -> bisected critical T0 per alpha
     tolerance: float
+    # eq. (21) evaluated densely (CURVE_POINTS α, geometric: denser where the boundary is steep), for the figure
+    curve_alpha: tuple[float, ...] = ()
+    curve_t0: tuple[float, ...] = ()
+    curve_printed_t0: tuple[float, ...] = ()
 
     def as_dict(self) -> dict[str, object]:
         return {
@@ -117,22 +122,26 @@ def phase_diagram(
         found = {b.key[1]: 0.5 * (b.lo + b.hi) for b in brackets if b.key[0] == initial}
         simulated[initial] = tuple(found.get(str(a), math.nan) for a in alphas)
 
-    def analytic(printed: bool) -> tuple[float, ...]:
+    def analytic(printed: bool, over: Sequence[float], samples: int = 401) -> tuple[float, ...]:
         out = []
-        for a in alphas:
+        for a in over:
             roots = analytic_critical(
                 "limit_temperature", base.replace(thermal_contraction=a), printed=printed,
-                lo=max(t0_range[0], 0.0), hi=min(t0_range[1], 0.999999 / a), samples=401,
+                lo=max(t0_range[0], 0.0), hi=min(t0_range[1], 0.999999 / a), samples=samples,
             )
             out.append(roots[0] if roots else math.nan)
         return tuple(out)
 
+    dense = [float(x) for x in np.geomspace(alpha_range[0], alpha_range[1], CURVE_POINTS)]
     return PhaseDiagram(
         t0=tuple(t0s),
         alpha=tuple(alphas),
         patterns={k: tuple(tuple(r) for r in v) for k, v in grid.items()},
-        analytic_t0=analytic(False),
-        printed_t0=analytic(True),
+        analytic_t0=analytic(False, alphas),
+        printed_t0=analytic(True, alphas),
         simulated_t0=simulated,
         tolerance=width,
+        curve_alpha=tuple(dense),
+        curve_t0=analytic(False, dense, samples=101),
+        curve_printed_t0=analytic(True, dense, samples=101),
     )

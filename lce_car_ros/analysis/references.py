@@ -35,7 +35,7 @@ from lce_car_ros.core.errors import LceCarError
 from lce_car_ros.core.metrics import summarize
 from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.solvers import RunSettings, get_solver
-from lce_car_ros.core.solvers.base import Trajectory
+from lce_car_ros.core.solvers.base import COL_TEMPERATURE, EV_STATE, EV_T, Trajectory
 
 FORMAT = "lce_car_ros reference trajectory"
 VERSION = 1
@@ -144,8 +144,14 @@ def save(ref: Reference, directory: Path) -> tuple[Path, Path]:
     return json_path, npz_path
 
 
+MAX_T_END = 1e6  # τ: far beyond any case (200 τ); a reference claiming more is not one of ours
+_GRID_SLACK = 1e-9  # τ: sample times are multiples of the step up to rounding
+
+
 def load(path: str | Path) -> Reference:
-    """Read a reference (the ``.json``; its ``.npz`` beside it); :class:`LceCarError` if unreadable."""
+    """Read a reference (the ``.json``; its ``.npz`` beside it); :class:`LceCarError` if unreadable,
+    if its arrays lie outside its directory, or if its times or arrays are not a whole run on
+    [0, t_end] (a cut array, absurd or non-finite times: see :func:`_check_arrays`)."""
     p = Path(path)
     try:
         document = json.loads(p.read_text(encoding="utf-8"))
@@ -156,17 +162,79 @@ def load(path: str | Path) -> Reference:
     if not isinstance(document, dict) or document.get("format") != FORMAT or document.get("version") != VERSION:
         raise LceCarError(f"{p}: not a reference file of format {FORMAT!r} version {VERSION}")
     try:
-        arrays = np.load(p.parent / document["arrays"])
+        npz = _arrays_path(p, document["arrays"])
+        times = {key: _time(p, key, document[key]) for key in ("t_end", "sample_dt", "coarse_dt")}
+        arrays = np.load(npz)
         params = Parameters.from_mapping(document["parameters"])
-        return Reference(
-            str(document["case"]), str(document["description"]), params, float(document["t_end"]),
-            float(document["sample_dt"]), float(document["coarse_dt"]), arrays["stretch"], arrays["coarse"],
+        ref = Reference(
+            str(document["case"]), str(document["description"]), params, times["t_end"],
+            times["sample_dt"], times["coarse_dt"], arrays["stretch"], arrays["coarse"],
             arrays["events"], dict(document["summary"]), str(p),
         )
     except LceCarError:
         raise
     except Exception as exc:
         raise LceCarError(f"{p}: reference file is incomplete or corrupt ({type(exc).__name__}: {exc})") from None
+    _check_arrays(ref, document.get("stretch_t_end"))
+    return ref
+
+
+def _arrays_path(p: Path, name: object) -> Path:
+    """The npz file ``name`` names: a plain file name in the reference's own directory (no
+    absolute path, no ``..``, no symbolic link leading out of it)."""
+    allowed = "allowed: the bare name of an .npz file beside the .json"
+    if not isinstance(name, str) or not name or Path(name).name != name or name in (".", ".."):
+        raise LceCarError(f"{p}: arrays: got {name!r}; {allowed}")
+    directory = p.parent.resolve()
+    target = (p.parent / name).resolve()
+    if target.parent != directory:
+        raise LceCarError(f"{p}: arrays: {name!r} leads to {target}, outside {directory}; {allowed}")
+    return target
+
+
+def _time(p: Path, key: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+            or not 0.0 < float(value) <= MAX_T_END:
+        raise LceCarError(f"{p}: {key}: got {value!r}; allowed: a finite number of τ in (0, {MAX_T_END:g}]")
+    return float(value)
+
+
+def _check_arrays(ref: Reference, stretch_t_end: object) -> None:
+    """The arrays are one whole run: 2-D and finite, ``coarse`` every ``coarse_dt`` from 0 to
+    ``t_end`` (its last row at t_end), ``stretch`` every ``sample_dt`` from 0 to ``stretch_t_end``,
+    events with the columns of the tube count, in time order within [0, t_end]."""
+    where, n = ref.source, ref.parameters.tube_count
+    columns = {"stretch": COL_TEMPERATURE + n, "coarse": COL_TEMPERATURE + n,
+               "events": EV_STATE + COL_TEMPERATURE - 1 + n}
+    for name, width in columns.items():
+        a = getattr(ref, name)
+        if a.ndim != 2 or a.shape[1] != width or a.dtype.kind != "f" or not np.all(np.isfinite(a)):
+            raise LceCarError(f"{where}: {name}: shape {a.shape} of {a.dtype}; allowed: finite float rows of {width} "
+                              f"columns ({n} tubes)")
+
+    def on_grid(name: str, rows: np.ndarray, dt: float, end: float) -> None:
+        expected = round(end / dt) + 1
+        t = rows[:, 0]
+        grid = np.arange(t.shape[0]) * dt
+        ok = t.shape[0] == expected and bool(np.all(np.abs(t - grid) <= _GRID_SLACK * max(1.0, end)))
+        if not ok:
+            last = f"{float(t[-1]):g}" if t.size else "nothing"
+            raise LceCarError(f"{where}: {name}: {t.shape[0]} rows to t = {last} τ; allowed: {expected} rows, one "
+                              f"every {dt:g} τ from 0 to {end:g} τ (a cut or edited array is not a reference)")
+
+    coarse = ref.coarse
+    if coarse.shape[0] < 2 or abs(float(coarse[-1, 0]) - ref.t_end) > _GRID_SLACK * max(1.0, ref.t_end):
+        last = f"{float(coarse[-1, 0]):g}" if coarse.size else "nothing"
+        raise LceCarError(f"{where}: coarse: ends at t = {last} τ, t_end is {ref.t_end:g} τ; allowed: a coarse array "
+                          "from 0 to t_end")
+    on_grid("coarse", coarse[:-1], ref.coarse_dt, (coarse.shape[0] - 2) * ref.coarse_dt)
+    if not ref.t_end - ref.coarse_dt - _GRID_SLACK * max(1.0, ref.t_end) <= float(coarse[-2, 0]) < ref.t_end:
+        raise LceCarError(f"{where}: coarse: rows every {ref.coarse_dt:g} τ do not reach t_end {ref.t_end:g} τ")
+    end = _time(Path(where), "stretch_t_end", stretch_t_end) if stretch_t_end is not None else STRETCH_T_END
+    on_grid("stretch", ref.stretch, ref.sample_dt, min(end, ref.t_end))
+    t = ref.events[:, EV_T]
+    if t.size and (np.any(np.diff(t) < 0.0) or float(t[0]) < 0.0 or float(t[-1]) > ref.t_end + _GRID_SLACK):
+        raise LceCarError(f"{where}: events: not in time order within [0, {ref.t_end:g}] τ")
 
 
 def shipped_directory() -> Path:

@@ -253,12 +253,22 @@ def limit_cycles(
 ) -> list[tuple[float, Trajectory]]:
     """For the (a) panels: the converged rolling orbit at each value, one revolution sampled
     (values whose attractor is static or did not converge are left out)."""
+    return limit_cycle_panel(name, values, base, runner, sample_dt)[0]
+
+
+def limit_cycle_panel(
+    name: str, values: Sequence[float], base: Parameters, runner: Runner | None = None, sample_dt: float = 0.01,
+) -> tuple[list[tuple[float, Trajectory]], list[tuple[float, Attractor]]]:
+    """The (a) panel's orbits (as :func:`limit_cycles`) and the values left out with their
+    attractor (static, or not converged), so the panel can say which drawn values it lacks."""
     name = resolve_name(name, any_parameter=True)
     cases = [base.replace(**{name: float(v)}) for v in values]
     found = (runner or default_runner())(cases)
-    out = []
+    drawn, absent = [], []
     for v, p, a in zip(values, cases, found, strict=True):
         tr = orbit_trajectory(p, a, sample_dt=sample_dt)
         if tr is not None:
-            out.append((float(v), tr))
-    return out
+            drawn.append((float(v), tr))
+        else:
+            absent.append((float(v), a))
+    return drawn, absent

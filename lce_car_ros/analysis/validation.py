@@ -17,10 +17,13 @@ Three groups of checks, each with a stated tolerance (:class:`Tolerances`):
    then not ``clean``).
 3. **invariants**: over the whole recorded run [0, T]: the same pattern, and relative
    differences of v̄ ≤ 0.5 %, A ≤ 1 %, period ≤ 0.5 %, net work per cycle ≤ 1 % (issue 3's
-   accuracy goals); a quantity that exists on one side only is a mismatch.
+   accuracy goals); a quantity that exists on one side only is a mismatch. Nothing passes on
+   nothing (issue 20): an undetermined pattern (no whole cycle in the window) and a non-finite
+   invariant fail their checks; a static pattern has no period or work per cycle to compare.
 
 The reference is the core's ``reference`` solver run with the recorded parameters to the
-bag's last sample time, or a reference file (:mod:`lce_car_ros.analysis.references`), whose
+bag's last sample time, or a reference file (:mod:`lce_car_ros.analysis.references`; refused
+when it ends before the run or its stretch before the run's first stretch), whose
 invariants are recomputed over the same [0, T] (T on its 1 τ grid; the bag is cut there
 too). When the run had parameter changes, the reference solver (one parameter set) cannot
 follow them: then the in-process coupled run is the reference, and the report says so.
@@ -45,8 +48,8 @@ import numpy as np
 from lce_car_ros.analysis.bag_series import Foreign, RecordedRun
 from lce_car_ros.analysis.references import Reference
 from lce_car_ros.core.coupling import CoupledRun, RoleStates
-from lce_car_ros.core.errors import BagError, SolverError
-from lce_car_ros.core.metrics import Summary, summarize
+from lce_car_ros.core.errors import BagError, LceCarError, SolverError
+from lce_car_ros.core.metrics import Pattern, Summary, summarize
 from lce_car_ros.core.schema import Group, Parameters
 from lce_car_ros.core.solvers import RunSettings, get_solver
 from lce_car_ros.core.solvers.base import COL_TEMPERATURE, EV_KIND, EventKind, Trajectory
@@ -195,14 +198,43 @@ def _within(a: np.ndarray, b: np.ndarray, limit: float) -> tuple[bool, float, fl
 
 
 def invariant_checks(ours: Summary, theirs: Summary, tol: Tolerances) -> list[Check]:
-    checks = [Check("invariants", "pattern", ours.pattern is theirs.pattern, ours.pattern.value, theirs.pattern.value)]
+    """The pattern and the four invariants. No check passes on nothing: an undetermined pattern
+    (the run holds no whole cycle) fails the pattern check, and an invariant that is not finite on
+    either side fails its own, except the period and the work per cycle of a static pattern on
+    both sides, which do not exist (no cycle) and are not compared."""
+    undetermined = Pattern.UNDETERMINED in (ours.pattern, theirs.pattern)
+    checks = [Check("invariants", "pattern", ours.pattern is theirs.pattern and not undetermined, ours.pattern.value,
+                    theirs.pattern.value,
+                    "undetermined: no whole cycle in the compared window, nothing to compare; allowed: a run long "
+                    "enough for a cycle in its second half, or a static one" if undetermined else "")]
+    static = ours.pattern is Pattern.STATIC and theirs.pattern is Pattern.STATIC
     for name, limit in (("mean_speed", tol.mean_speed_rel), ("amplitude", tol.amplitude_rel),
                         ("period", tol.period_rel), ("net_work", tol.net_work_rel)):
+        if static and name in ("period", "net_work"):
+            continue
         a, b = float(getattr(ours, name)), float(getattr(theirs, name))
+        if not (math.isfinite(a) and math.isfinite(b)):
+            checks.append(Check("invariants", f"{name} (relative)", False, math.nan, limit,
+                                f"bag {a:.9g}, reference {b:.9g}: not finite, nothing compared"))
+            continue
         rel = _rel(a, b)
         checks.append(Check("invariants", f"{name} (relative)", rel <= limit, rel, limit,
                             f"bag {a:.9g}, reference {b:.9g}"))
     return checks
+
+
+def _covers(run: RecordedRun, reference: Reference, t_from: float, t_end: float, tol: Tolerances) -> None:
+    """Refuse a reference file that ends before the run, or whose dense stretch ends before the
+    run's first stretch (it would be compared over less than the run holds)."""
+    if t_end > reference.t_end + 1e-9:
+        raise LceCarError(f"{reference.source}: the reference ends at {reference.t_end:g} τ, before the run "
+                          f"{run.path} (t = {t_end:g} τ); allowed: a reference at least as long as the run "
+                          "(lce-car references --regenerate DIR makes the shipped ones)")
+    stretch_end = float(reference.stretch[-1, 0])
+    needed = min(t_from + tol.stretch, t_end)
+    if t_from == 0.0 and stretch_end < needed - 1e-9:
+        raise LceCarError(f"{reference.source}: its stretch ends at {stretch_end:g} τ; allowed: a stretch that "
+                          f"covers the run's first {needed:g} τ")
 
 
 def parameter_check(recorded: Parameters, reference: Parameters) -> Check:
@@ -253,6 +285,7 @@ def validate(run: RecordedRun, reference: Reference | None = None, tol: Toleranc
         _against_the_whole_run(report, run, reference, tol)
         return report
     if reference is not None:
+        _covers(run, reference, 0.0, t_end, tol)
         report.reference = reference.source
         report.checks.append(parameter_check(run.parameters, reference.parameters))
         if run.changes:
@@ -261,8 +294,6 @@ def validate(run: RecordedRun, reference: Reference | None = None, tol: Toleranc
         report.checks += pointwise_checks(ours, reference.stretch, tol)
         ref_traj = reference.truncated(t_end)
         common = float(ref_traj.samples[-1, 0])
-        if t_end > reference.t_end + 1e-9:
-            report.notes.append(f"the reference file ends at {reference.t_end:g} τ; invariants over [0, {common:g}]")
         ours = _cut(ours, common)
     elif run.changes:
         report.reference = "in-process coupled run (the run has parameter changes; the reference solver holds one set)"
@@ -295,6 +326,7 @@ def _against_the_whole_run(report: ValidationReport, run: RecordedRun, reference
     report.checks += pointwise_checks(ours, whole.samples, tol, t_from)
     ref_traj = _window(whole, t_from)
     if reference is not None:
+        _covers(run, reference, t_from, t_end, tol)
         report.reference += f"; invariants against {reference.source}"
         report.checks.append(parameter_check(run.parameters, reference.parameters))
         if run.changes:
@@ -305,9 +337,6 @@ def _against_the_whole_run(report: ValidationReport, run: RecordedRun, reference
         if common <= t_from:
             raise BagError(f"{run.path}: the reference file ends at {reference.t_end:g} τ, before the bag starts "
                            f"(t = {t_from:g} τ); allowed: a reference file that covers the bag")
-        if t_end > reference.t_end + 1e-9:
-            report.notes.append(f"the reference file ends at {reference.t_end:g} τ; invariants over "
-                                f"[{t_from:g}, {common:g}]")
         ref_traj = _window(ref_traj, t_from)
         ours = _cut(ours, common)
     ours_summary, ref_summary = summarize(ours), summarize(ref_traj)

@@ -16,11 +16,20 @@ data section (which covers the schemas, channels, metadata and message indexes o
 chunks) and the footer's over the summary section (statistics, chunk and metadata indexes).
 ``metadata.yaml`` must be version 1 to 9, read without YAML aliases, and name one file
 inside the bag directory.
+
+Reading is bounded in total (:class:`ReadBudget`, issue 20): the decompressed bytes of all
+chunks (each chunk's claimed size is counted before it is decompressed) and the number of
+messages (counted before each is kept). A bag over either is refused with
+:class:`ReadBudgetError`, one line naming the budget and the environment variable that raises
+it (``LCE_CAR_BAG_MAX_BYTES``, ``LCE_CAR_BAG_MAX_MESSAGES``); :func:`scan` raises it rather
+than report damage, so ``bag repair`` refuses such a bag too.
 """
 
 from __future__ import annotations
 
+import functools
 import io
+import os
 import struct
 import zlib
 from collections.abc import Callable
@@ -41,7 +50,6 @@ from mcap.records import (
     Metadata,
     Schema,
 )
-from mcap.stream_reader import breakup_chunk
 
 from lce_car_ros.bag.qos import Qos, load_profiles
 from lce_car_ros.bag.writer import MAGIC, METADATA_FILE, METADATA_VERSION, START_RECORD
@@ -53,6 +61,48 @@ MAX_CHUNK_BYTES = 256 << 20  # uncompressed; rosbag2's default chunk is 768 KiB,
 MAX_METADATA_BYTES = 16 << 20
 METADATA_VERSIONS = range(1, METADATA_VERSION + 1)
 _FOOTER_FIELDS = 1 + 8 + 8 + 8  # opcode, length, summary_start, summary_offset_start: what its CRC covers
+# A 200 τ twin bag holds ~4000 exchanges, ~15 messages and ~2.4 KB each; a 200,000-exchange soak
+# ~460 MiB: both well inside these. The issue's bombs: 8 chunks of 8 KB claiming 256 MiB each
+# (2 GiB), one chunk of 8.6 M empty messages: both over.
+DEFAULT_MAX_BYTES = 1 << 30
+DEFAULT_MAX_MESSAGES = 4_000_000
+BYTES_ENV = "LCE_CAR_BAG_MAX_BYTES"
+MESSAGES_ENV = "LCE_CAR_BAG_MAX_MESSAGES"
+
+
+class ReadBudgetError(BagError):
+    """A bag larger than the reading budget: a refusal, not damage (repair refuses it too)."""
+
+
+@dataclass(frozen=True)
+class ReadBudget:
+    """The most a reading of one bag may hold: decompressed chunk bytes and messages."""
+
+    max_bytes: int = DEFAULT_MAX_BYTES
+    max_messages: int = DEFAULT_MAX_MESSAGES
+
+    @classmethod
+    def from_env(cls) -> ReadBudget:
+        """The defaults, or ``LCE_CAR_BAG_MAX_BYTES`` / ``LCE_CAR_BAG_MAX_MESSAGES`` where set."""
+        return cls(_env_int(BYTES_ENV, DEFAULT_MAX_BYTES), _env_int(MESSAGES_ENV, DEFAULT_MAX_MESSAGES))
+
+    def over_bytes(self, path: Path, total: int, offset: int) -> ReadBudgetError:
+        return ReadBudgetError(f"{path}: the chunk at byte {offset} would make {total} bytes decompressed, over the "
+                               f"reading budget of {self.max_bytes} bytes; allowed: at most that (raise it with "
+                               f"{BYTES_ENV}=N for a bag you trust)")
+
+    def over_messages(self, path: Path, offset: int) -> ReadBudgetError:
+        return ReadBudgetError(f"{path}: more than {self.max_messages} messages (at byte {offset}), over the reading "
+                               f"budget; allowed: at most that (raise it with {MESSAGES_ENV}=N for a bag you trust)")
+
+
+def _env_int(name: str, default: int) -> int:
+    text = os.environ.get(name)
+    if text is None or text == "":
+        return default
+    if not text.isascii() or not text.isdigit() or int(text) < 1:
+        raise BagError(f"{name}: got {shown(text)}; allowed: a whole number >= 1 (unset: {default})")
+    return int(text)
 
 
 @dataclass(frozen=True)
@@ -115,9 +165,12 @@ def _parse_body(opcode: int, body: bytes) -> object:
     return reader() if reader is not None else None  # indexes, statistics...: not needed to read
 
 
-def scan(path: str | Path) -> ScanResult:  # noqa: PLR0911 - one return per way a walk can stop
-    """Walk the MCAP file at ``path``; never raises for damage, reports it in ``problem``."""
+def scan(path: str | Path, budget: ReadBudget | None = None) -> ScanResult:  # noqa: PLR0911
+    """Walk the MCAP file at ``path``; never raises for damage, reports it in ``problem``;
+    :class:`ReadBudgetError` when it holds more than ``budget`` (default :meth:`ReadBudget.from_env`)."""
     mcap_path = Path(path)
+    budget = budget if budget is not None else ReadBudget.from_env()
+    decompressed = 0
     try:
         size = mcap_path.stat().st_size
         fh = open(mcap_path, "rb")  # noqa: SIM115 - closed below
@@ -148,7 +201,16 @@ def scan(path: str | Path) -> ScanResult:  # noqa: PLR0911 - one return per way 
             try:
                 record = _parse_body(opcode, body)
                 problem = _crc_problem(opcode, record, body, data_crc)
-                inner = _chunk_records(record) if isinstance(record, Chunk) and problem is None else [record]
+                if isinstance(record, Chunk) and problem is None:
+                    decompressed += record.uncompressed_size
+                    if decompressed > budget.max_bytes:
+                        raise budget.over_bytes(mcap_path, decompressed, offset)
+                    left = budget.max_messages - len(result.messages)
+                    inner = _chunk_records(record, left, functools.partial(budget.over_messages, mcap_path, offset))
+                else:
+                    inner = [record]
+            except ReadBudgetError:
+                raise
             except BagError as exc:
                 problem = str(exc)
             except Exception as exc:  # any failure of mcap's record parsers is damage
@@ -174,6 +236,8 @@ def scan(path: str | Path) -> ScanResult:  # noqa: PLR0911 - one return per way 
                         return result
                     result.topics[r.id] = _topic_info(r, schema)
                 elif isinstance(r, Message):
+                    if len(result.messages) >= budget.max_messages:
+                        raise budget.over_messages(mcap_path, offset)
                     info = result.topics.get(r.channel_id)
                     if info is None:
                         result.problem = f"corrupt: message on unknown channel {r.channel_id} at byte {offset}"
@@ -238,13 +302,40 @@ def _decompressed(chunk: Chunk) -> bytes:
     return data
 
 
-def _chunk_records(chunk: Chunk) -> list[object]:
+def _chunk_records(chunk: Chunk, messages_left: int, over: Callable[[], ReadBudgetError]) -> list[object]:
+    """The schemas, channels and messages of a chunk (mcap's ``breakup_chunk``), the message budget
+    checked first from the record headers: ``over()`` is raised, before any message is made, when
+    the chunk holds more than ``messages_left``."""
     raw = _decompressed(chunk)
     if chunk.uncompressed_crc not in (0, zlib.crc32(raw)):
         raise BagError("chunk CRC mismatch")
-    plain = Chunk(compression="", data=raw, message_start_time=chunk.message_start_time,
-                  message_end_time=chunk.message_end_time, uncompressed_crc=0, uncompressed_size=len(raw))
-    return list(breakup_chunk(plain))
+    position, end = 0, len(raw)
+    while position < end:  # count the messages first, from the record headers alone: refuse before any is made
+        if end - position < 9:
+            raise BagError("chunk ends inside a record header")
+        opcode, length = raw[position], int.from_bytes(raw[position + 1:position + 9], "little")
+        if opcode == Opcode.MESSAGE:
+            messages_left -= 1
+            if messages_left < 0:
+                raise over()
+        position += 9 + length
+    stream = ReadDataStream(io.BytesIO(raw))
+    records: list[object] = []
+    readers: dict[int, Callable[[int], object]] = {
+        Opcode.CHANNEL: lambda _n: Channel.read(stream),
+        Opcode.SCHEMA: lambda _n: Schema.read(stream),
+        Opcode.MESSAGE: lambda n: Message.read(stream, n),
+    }
+    while stream.count < len(raw):
+        opcode, length = stream.read1(), stream.read8()
+        if length > len(raw) - stream.count:
+            raise BagError(f"chunk record (opcode 0x{opcode:02x}) runs past the chunk's end")
+        reader = readers.get(opcode)
+        if reader is None:
+            stream.read(length)
+        else:
+            records.append(reader(length))
+    return records
 
 
 def _summary_problem(fh: io.BufferedReader, footer: Footer, footer_offset: int) -> str | None:
@@ -313,7 +404,7 @@ def locate(path: str | Path) -> BagLocation:
         if not mcap.is_file():
             raise BagError(f"{p}: {shown(files[0])} named in metadata.yaml is missing")
         return BagLocation(p, mcap, metadata)
-    candidates = sorted(q for q in p.iterdir() if q.suffix == ".mcap" and q.is_file())
+    candidates = mcap_files(p)
     if not candidates:
         raise BagError(f"{p}: not a bag (no metadata.yaml and no .mcap file); allowed: a rosbag2 bag directory")
     if len(candidates) > 1:
@@ -321,7 +412,17 @@ def locate(path: str | Path) -> BagLocation:
     return BagLocation(p, candidates[0], None)
 
 
-def _inside(directory: Path, name: str) -> Path:
+def mcap_files(directory: Path) -> list[Path]:
+    """The .mcap files of a bag directory without metadata.yaml; :class:`BagError` for one that is
+    a symbolic link leading outside the directory (it was followed: issue 20)."""
+    found = sorted(q for q in directory.iterdir() if q.suffix == ".mcap" and q.is_file())
+    for q in found:
+        if q.is_symlink():
+            _inside(directory, q.name, what=f"{q.name}: a symbolic link that")
+    return found
+
+
+def _inside(directory: Path, name: str, what: str | None = None) -> Path:
     """``directory / name`` if ``name`` is a plain relative path that stays inside ``directory``
     (symbolic links resolved); else :class:`BagError`."""
     relative = Path(name)
@@ -334,8 +435,8 @@ def _inside(directory: Path, name: str) -> Path:
     except (OSError, RuntimeError):  # a symlink loop
         inside = False
     if not inside:
-        raise BagError(f"{directory}: {shown(name)} named in metadata.yaml leads outside the bag directory; "
-                       "allowed: a file inside it")
+        subject = what or f"{shown(name)} named in metadata.yaml"
+        raise BagError(f"{directory}: {subject} leads outside the bag directory; allowed: a file inside it")
     return target
 
 
@@ -436,6 +537,9 @@ def read_bag(path: str | Path) -> Bag:
 def _check_counts(location: BagLocation, result: ScanResult) -> None:
     assert location.metadata is not None
     expected = location.metadata.get("message_count")
+    if expected is not None and (isinstance(expected, bool) or not isinstance(expected, int) or expected < 0):
+        raise BagError(f"{location.directory / METADATA_FILE}: message_count {shown(expected)}; allowed: a whole "
+                       "number >= 0 (the messages the MCAP file holds)")
     if isinstance(expected, int) and expected != len(result.messages):
         raise BagError(
             f"{location.directory}: metadata.yaml says {expected} messages, the MCAP file holds "

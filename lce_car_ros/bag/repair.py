@@ -3,8 +3,10 @@
 :func:`repair` walks the MCAP file with :func:`lce_car_ros.bag.reader.scan`, which keeps every
 record up to the first truncated or corrupt one (chunks only when their CRC matches), and
 writes what it kept as a NEW complete bag (indexed MCAP + metadata.yaml). The source is only
-read, never written. A repair that fails (not a ROS 2 MCAP, a topic the writer cannot hold, a
-full disk) removes what it had begun to write, so nothing blocks a retry. The new bag's
+read, never written. The new bag is written under a hidden temporary name beside the output
+(``.NAME.partial-PID``) and renamed to it at the end, so a repair killed half-way leaves no partial
+bag under the name asked for. A repair that fails (not a ROS 2 MCAP, a topic the writer cannot
+hold, a full disk) removes what it had begun to write, so nothing blocks a retry. The new bag's
 ``custom_data`` carries the source's own ``custom_data`` (from its start record) and
 ``lce_car_ros.repair``: a JSON object saying what was recovered, and the last
 ``lce_car_ros.foreign`` record the source synced (messages of another run its recorder ignored).
@@ -13,10 +15,11 @@ full disk) removes what it had begun to write, so nothing blocks a retry. The ne
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from lce_car_ros.bag.reader import BagLocation, locate, scan
+from lce_car_ros.bag.reader import BagLocation, locate, mcap_files, scan
 from lce_car_ros.bag.writer import FOREIGN_KEY, MAGIC, START_RECORD, BagWriter, TopicSpec
 from lce_car_ros.core.errors import BagError, shown
 
@@ -58,7 +61,7 @@ def _locate_lenient(path: Path) -> BagLocation:
         return locate(path)
     except BagError:
         if path.is_dir():  # metadata.yaml unreadable or inconsistent: fall back to the .mcap alone
-            mcaps = sorted(q for q in path.iterdir() if q.suffix == ".mcap" and q.is_file())
+            mcaps = mcap_files(path)  # a symbolic link out of the directory is refused
             if len(mcaps) == 1:
                 return BagLocation(path, mcaps[0], None)
         raise
@@ -97,13 +100,19 @@ def repair(source: str | Path, output: str | Path | None = None) -> RepairReport
         last_log_time=max((m.log_time for m in result.messages), default=None),
     )
     custom[REPAIR_KEY] = json.dumps({k: v for k, v in report.as_dict().items() if k != "output"}, sort_keys=True)
-    writer = BagWriter(out, custom_data=custom, flush_interval_s=1e9, chunk_bytes=1 << 20)
+    # written under a hidden temporary name beside ``out`` and renamed at the end: a repair killed
+    # (SIGKILL) or failed half-way never leaves a partial bag under the name asked for
+    partial = out.parent / f".{out.name}.partial-{os.getpid()}"
+    writer = BagWriter(partial, custom_data=custom, flush_interval_s=1e9, chunk_bytes=1 << 20, file_stem=out.name)
     try:
         for spec in specs:
             writer.add_topic(spec)
         for m in result.messages:
             writer.write(m.topic, m.data, m.log_time, m.publish_time)
         writer.close()
+        if out.exists():
+            raise BagError(f"{out}: appeared while the repair ran; refusing to overwrite it (choose a new --out)")
+        partial.rename(out)
     except BaseException as exc:
         writer.discard()  # a failed repair leaves nothing behind, so a retry is not blocked
         if isinstance(exc, OSError):

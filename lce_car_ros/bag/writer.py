@@ -154,17 +154,34 @@ class BagWriter:
         flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S,
         chunk_bytes: int = DEFAULT_CHUNK_BYTES,
         compression: str = "none",
+        file_stem: str | None = None,
     ) -> None:
+        """``file_stem``: the MCAP file's name before ``_0.mcap`` (default: the directory's name; a
+        bag written under a temporary directory name and renamed at the end gives its final one).
+        A start that fails (a full disk, no permission) removes the directory it made, so a retry
+        is not refused as "already exists" (issue 20 item 8)."""
         if compression not in COMPRESSIONS:
             raise BagError(f"compression: got {compression!r}; allowed: one of {', '.join(COMPRESSIONS)}")
         self.directory = create_bag_directory(directory)
-        self.file_name = f"{self.directory.name}_0.mcap"
+        self.file_name = f"{file_stem or self.directory.name}_0.mcap"
         self.path = self.directory / self.file_name
+        self._fh: io.BufferedWriter | None = None
+        try:
+            self._start(custom_data, flush_interval_s, chunk_bytes, compression)
+        except BaseException as exc:
+            self.discard()
+            if isinstance(exc, OSError):
+                raise BagError(f"{self.path}: cannot start the bag: {exc.strerror or exc}; nothing kept (its "
+                               "directory is removed)") from None
+            raise
+
+    def _start(self, custom_data: Mapping[str, str] | None, flush_interval_s: float, chunk_bytes: int,
+               compression: str) -> None:
         self.custom_data: dict[str, str] = dict(custom_data or {})
         self._flush_interval = float(flush_interval_s)
         self._chunk_bytes = int(chunk_bytes)
         self._compression = compression
-        self._fh: io.BufferedWriter | None = open(self.path, "xb")  # noqa: SIM115 - kept open until close()
+        self._fh = open(self.path, "xb")  # noqa: SIM115 - kept open until close()
         self._offset = 0
         self._data_crc = 0
         self._schemas: dict[str, Schema] = {}

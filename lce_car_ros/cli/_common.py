@@ -133,6 +133,13 @@ def print_json(payload: object) -> None:
     print(json.dumps(json_ready(payload), indent=2, sort_keys=False, allow_nan=False))
 
 
+def _umask() -> int:
+    """The process's umask (read by setting it and setting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_new_file(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Create ``path`` through a temporary file and an atomic rename; never overwrite."""
     target = Path(path)
@@ -148,6 +155,7 @@ def write_new_file(path: str | Path, write: Callable[[Path], None]) -> Path:
     os.close(fd)
     tmp = Path(tmp_name)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; a new file gets the user's umask, as open() gives
         write(tmp)
         os.link(tmp, target)  # fails if target appeared meanwhile: no overwrite race
     except FileExistsError:

@@ -52,7 +52,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--plots", metavar="OUT", help="write fig2.png and fig3.png into directory OUT")
     p.add_argument("--animate", metavar="FILE", help="render the car's side view into a new FILE.gif or FILE.mp4")
     p.add_argument("--from", dest="t_from", metavar="T", type=decimal,
-                   help="animation start, sim time [τ] (default: 0)")
+                   help="animation start, sim time [τ] (default: the recording's start)")
     p.add_argument("--to", dest="t_to", metavar="T", type=decimal, help="animation end [τ] (default: the end)")
     p.add_argument("--fps", type=integer, default=None, help=f"animation frames per second (default {DEFAULT_FPS})")
     p.add_argument("--seconds", type=decimal, default=None,

@@ -46,14 +46,17 @@ def run(args: argparse.Namespace) -> int:
             "claims": total,
             "best": {"mass_ratio": top.mass_ratio, "ball_offset": top.ball_offset, "score": top.score},
             "leave_one_out": {"agree": sum(r.agrees for r in loo), "rounds": [r.as_dict() for r in loo]},
-            "current_defaults": {"mass_ratio": base.mass_ratio, "ball_offset": base.ball_offset},
+            "current_defaults": {"mass_ratio": base.mass_ratio, "ball_offset": base.ball_offset,
+                                 "on_grid": (base.mass_ratio, base.ball_offset) in
+                                 {(g.mass_ratio, g.ball_offset) for g in points}},
             "grid": [g.as_dict() for g in points],
         })
         return 0
     print(f"score = critical-value claims agreeing out of {total} (mean |log error| in brackets), in sample")
     for g in sorted(points, key=lambda g: (-g.score, g.log_error)):
         print(f"M={g.mass_ratio:<6g} L0={g.ball_offset:<5g} score {g.score:>2}/{total}  log error {g.log_error:.3f}")
+    on_grid = (base.mass_ratio, base.ball_offset) in {(g.mass_ratio, g.ball_offset) for g in points}
     print(f"best: M={top.mass_ratio:g}, L0={top.ball_offset:g} (current defaults: "
-          f"M={base.mass_ratio:g}, L0={base.ball_offset:g})")
+          f"M={base.mass_ratio:g}, L0={base.ball_offset:g}, {'on' if on_grid else 'not on'} this grid)")
     print(f"leave one out: {sum(r.agrees for r in loo)}/{len(loo)} claims agree at the point chosen without them")
     return 0

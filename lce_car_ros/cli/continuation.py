@@ -57,8 +57,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"{name}: {len(branch.points)} orbits from {branch.points[0].value:.6g} to {branch.points[-1].value:.6g}; "
           f"{branch.end_reason}")
     for b in branch.bifurcations:
-        print(f"  {b.kind.value:<6} at {b.value:.6g} (v̄ ≈ {b.mean_speed:.4g})")
-    print(f"critical value: {c.kind.value} at {c.value:.6g}" if c else "critical value: none in the range")
+        how = "" if b.end is None else f"; end: {b.end.value}, followed a {b.cycles}-cycle attractor"
+        print(f"  {b.kind.value:<6} at {b.value:.6g} (v̄ ≈ {b.mean_speed:.4g}{how})")
+    if c is None:
+        print("critical value: none in the range")
+    else:
+        print(f"critical value: {c.kind.value} at {c.value:.6g}" + ("" if c.end is None else f" (end: {c.end.value})"))
     rng = branch.bistable_range
     print(f"bistable range: [{rng[0]:.6g}, {rng[1]:.6g}] (stable rolling orbit and static state coexist)"
           if rng else "bistable range: none")

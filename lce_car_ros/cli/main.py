@@ -45,6 +45,10 @@ COMMANDS: tuple[Command, ...] = (
     Command("reproduce", "reproduce", "run every check of the paper and write a report"),
     Command("sim", "sim", "run the digital twin: three ROS 2 nodes in lockstep over DDS"),
     Command("param", "param", "list, get, set, describe or dump a running node's parameters"),
+    Command("fmu", "fmu", "write the car as an FMI 2.0 co-simulation FMU (native binary and C sources)"),
+    Command("fit", "fit", "fit the model's groups to a measured run (CSV or bag): estimates, errors, identifiability"),
+    Command("track", "track", "track a running car live from its encoder (EnKF) and raise alarms when it departs"),
+    Command("car", "car", "run a stand-in car: an encoder's JointState from a model car (for the tracker and the fit)"),
 )
 
 

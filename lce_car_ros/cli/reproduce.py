@@ -12,16 +12,23 @@ import argparse
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from lce_car_ros.analysis import calibration as cal
 from lce_car_ros.analysis.bifurcation import plot_branches, plot_collapse
-from lce_car_ros.analysis.bistability import basin_map, hysteresis, plot_basin, plot_hysteresis
+from lce_car_ros.analysis.bistability import basin_map, hysteresis, last_rolling, plot_basin, plot_hysteresis
 from lce_car_ros.analysis.collapse import GROUP, collapse, collapse_table, spread
-from lce_car_ros.analysis.convergence import convergence_study, convergence_table, plot_convergence
+from lce_car_ros.analysis.convergence import (
+    SMOOTH_T_END,
+    convergence_study,
+    convergence_table,
+    event_timing,
+    plot_convergence,
+    smooth_order,
+)
 from lce_car_ros.analysis.critical import (
     INITIAL_CONDITIONS,
     PARAMETER_NAMES,
@@ -35,7 +42,7 @@ from lce_car_ros.analysis.figures import write_paper_figures
 from lce_car_ros.analysis.phase import PhaseDiagram, phase_diagram
 from lce_car_ros.analysis.pool import Pool, Runner
 from lce_car_ros.analysis.report import calibration_table, plot_phase, plot_sweep, trend_table, write_markdown
-from lce_car_ros.analysis.sweeps import FIGURE_RANGES, LIMIT_CYCLE_VALUES, limit_cycles, sweep, table3
+from lce_car_ros.analysis.sweeps import FIGURE_RANGES, LIMIT_CYCLE_VALUES, limit_cycle_panel, sweep, table3
 from lce_car_ros.analysis.thresholds import (
     Claim,
     Threshold,
@@ -48,11 +55,16 @@ from lce_car_ros.analysis.thresholds import (
 from lce_car_ros.cli._common import UsageError, json_ready, output_directory, parameters_from
 from lce_car_ros.cli.sweep import add_run_options, make_pool, run_settings
 from lce_car_ros.core.continuation import CriticalBranches
+from lce_car_ros.core.limit_cycle import Attractor
+from lce_car_ros.core.metrics import Pattern
 from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.solvers import RunSettings, get_solver
 
-QUICK_MASS_RATIOS = (1.0, 1.5, 2.5)
-QUICK_OFFSETS = (2.0, 3.0)
+HYSTERESIS_FINE = 1e-5  # the hysteresis step near the T0 end
+HYSTERESIS_SPAN = 2e-4  # ... over this either side of the continuation's critical value
+HYSTERESIS_APPROACH = (5e-3, 2.5e-3, 1.5e-3, 7e-4)  # values above it, from the coarse step down to the fine span
+QUICK_MASS_RATIOS = (0.5, 1.0, 2.0)  # a subset of the fixed grid (calibration.DEFAULT_*)
+QUICK_OFFSETS = (2.0, 4.0)
 FIGURE_SETTINGS = RunSettings(t_end=2400.0, dt=1e-3, sample_dt=0.01)
 ANIMATION_TAU = 30.0
 ANIMATION_SECONDS = 6.0
@@ -117,6 +129,59 @@ def _f(v: float) -> str:
 def _label(name: str, v: float) -> str:
     return f"{v / PI:.4g}π" if name == "illumination_angle" else f"{v:.5g}"
 
+
+def hysteresis_values(critical: float | None) -> list[float]:
+    """T0 from 0.8 down to 0.3 in steps of 0.05, with :data:`HYSTERESIS_FINE` steps over
+    ±:data:`HYSTERESIS_SPAN` around ``critical`` (the continuation's end), so the sweep can show
+    the end the continuation states."""
+    coarse = [round(float(v), 6) for v in np.linspace(0.8, 0.3, 11)]
+    if critical is None or not math.isfinite(critical):
+        return coarse
+    n = round(HYSTERESIS_SPAN / HYSTERESIS_FINE)
+    fine = [round(critical + HYSTERESIS_FINE * k, 5) for k in range(n, -n - 1, -1)]
+    # the approach: near the end the rolling orbit's basin shrinks, and one 0.05 step from 0.45 straight
+    # to the fine span threw the wheel out of it (static at 0.4375, where the orbit is stable)
+    approach = [round(critical + d, 5) for d in HYSTERESIS_APPROACH if critical + d < coarse[0]]
+    return sorted({*coarse, *approach, *fine}, reverse=True)
+
+
+def _next_value(part: Sequence[tuple[float, Attractor]], value: float | None) -> float | None:
+    """The value after ``value`` in a hysteresis leg, if its attractor is static."""
+    values = [v for v, _ in part]
+    if value is None or value not in values or values.index(value) + 1 == len(values):
+        return None
+    v, a = part[values.index(value) + 1]
+    return v if a.converged and a.pattern is Pattern.STATIC else None
+
+
+def _bracketed(name: str, v: float, half_width: float) -> str:
+    """A bisected value with its bracket's half-width (the bisections stop at 1e-3 of the range,
+    coarser than the continuation's 1e-7 relative)."""
+    if name == "illumination_angle":
+        return f"{v / PI:.4g}π ± {half_width / PI:.1e}π"
+    return f"{v:.5g} ± {half_width:.1e}"
+
+
+def _numerics_away_from_events(base: Parameters) -> str:
+    """Fourth order where nothing switches, zone timing against the exact edges, and what the
+    energy residual checks (issue 18)."""
+    smooth = smooth_order(base)
+    smooth_t_end = SMOOTH_T_END
+    errors = ", ".join(f"{e:.2e}" for e in smooth.errors)
+    steps = ", ".join(f"{s:g}" for s in smooth.steps)
+    timing = event_timing(base)
+    rows = "\n".join(f"| {r.dt:g} | {r.matched} | {r.mean_delay:.2e} | {r.max_delay:.2e} |" for r in timing)
+    table = "| dt | events | mean delay (τ) | max delay (τ) |\n|---|---|---|---|\n" + rows
+    return (
+        f"Away from events: with θ0 = 2π (no zone switch; {smooth.stops} stops) rk4 against the reference "
+        f"over the first {smooth_t_end:g} τ, at dt = {steps}, has state errors {errors}: "
+        f"order {smooth.order:.2f}, the scheme's own fourth order. The first order above is the zone "
+        "timing: each switch waits for the next step start. The zone entries and exits of rk4 against "
+        "the reference's exact edge times (same tube and kind, in order):\n\n" + table + "\n\n"
+        "The energy residual checks the bookkeeping only: the work integrals are taken in the same RK4 "
+        "stages as the motion, so they balance the kinetic energy whatever the zone timing; it cannot "
+        "see an O(dt) timing error. The event-time table above can."
+    )
 
 class _Reproduction:
     """The report, section by section; each section appends its text and its results."""
@@ -216,7 +281,7 @@ class _Reproduction:
             lo, hi = SEARCH_RANGES[name]
             an = ", ".join(_label(name, v) for v in analytic_critical(name, self.base, lo=lo, hi=hi)) or "no root"
             pr = ", ".join(_label(name, v) for v in analytic_critical(name, self.base, printed=True, lo=lo, hi=hi))
-            cells = [", ".join(_label(name, tr.value) for tr in by_ic[ic].transitions) or "none"
+            cells = [", ".join(_bracketed(name, tr.value, tr.half_width) for tr in by_ic[ic].transitions) or "none"
                      for ic in INITIAL_CONDITIONS]
             claimed = ", ".join(_label(name, v) for v in by_ic["paper"].claimed)
             rows.append(f"| {name} | {crit} | {an} | {pr or 'no root'} | {cells[0]} | {cells[1]} | "
@@ -227,7 +292,8 @@ class _Reproduction:
             "critical value is the first bifurcation of the stable orbit. Bisection classifies converged "
             "attractors (rk4 warm-up, then shooting) from the paper's initial condition (θ(0) = 1.75π, w0 = 1) "
             "and from rest with the lit ball at the zone centre (θ(0) = θ0/2, w0 = 0), brackets of 1e-3 of the "
-            "range. Static and rolling states coexist: a wheel at rest with no lit tube stays at rest for any "
+            "range, each shown with its ± (half the final bracket). Static and rolling states coexist: a wheel "
+            "at rest with no lit tube stays at rest for any "
             "parameter, so from rest the car starts only where the lit torque exceeds 2gδM (eq. 21 with M) *and* "
             "a rolling orbit exists, while from the paper's spinning start it rolls wherever the orbit's basin "
             "holds it. That is why the two bisections differ; neither can fall where no stable rolling orbit "
@@ -287,7 +353,8 @@ class _Reproduction:
             f"A = {_f(lit.amplitude)} L_i, period {_f(lit.period)} τ per cycle of π (converged limit cycle, "
             f"residual {lit.residual:.1e}, leading Floquet multiplier {lit.spectral_radius:.4g}). The figures "
             f"are rk4 runs of {FIGURE_SETTINGS.t_end:g} τ at dt = {FIGURE_SETTINGS.dt:g}; their time series show "
-            "the last few cycles with the whole run in a strip below. The damping torque is drawn with the "
+            "exactly the last 4 cycles (the static run: up to a quarter past its stop) with the whole run in a "
+            "strip below. The damping torque is drawn with the "
             "paper's sign, M_damping = −β ω Σ(x_i + L0)², everywhere (report, `analyze --plots`, the twin's "
             "`/lce_car/torques`).\n\n![Fig. 2](fig2.png)\n\n![Fig. 3](fig3.png)\n\n"
             "Energy: work per cycle of the driving torque, the damping and the rolling resistance, and the work "
@@ -367,8 +434,8 @@ class _Reproduction:
         count = 13 if self.quick else 21
         for name, (lo, hi) in FIGURE_RANGES.items():
             s = sweep(name, lo, hi, count, self.base, self.runner)
-            cycles = limit_cycles(name, LIMIT_CYCLE_VALUES[name], self.base, self.runner)
-            plot_sweep(s, self.out / f"sweep_{name}.png", cycles)
+            cycles, absent = limit_cycle_panel(name, LIMIT_CYCLE_VALUES[name], self.base, self.runner)
+            plot_sweep(s, self.out / f"sweep_{name}.png", cycles, absent)
             figs.append(f"![{name}](sweep_{name}.png)")
             sweeps[name] = s.as_dict()
             lost = sum(not q.converged for q in s.summaries)
@@ -384,21 +451,28 @@ class _Reproduction:
         m = basin_map(p, [float(a) for a in angles], [float(w) for w in speeds], self.runner)
         plot_basin(m, self.out / "basins.png")
         t0 = self.thresholds["limit_temperature"]
-        top = 0.8
-        values = [round(float(v), 6) for v in np.linspace(top, 0.3, 11)]
+        values = hysteresis_values(t0.values[0] if t0.values else None)
         h = hysteresis(self.base, "limit_temperature", values)
         plot_hysteresis(h, self.out / "hysteresis.png")
         bistable = h.bistable_values()
+        end = last_rolling(h.forward)
+        doubled = [v for v, a in h.forward if a.converged and a.cycles == 2]
         self.sections.append((
             "Bistability: basins and hysteresis",
             f"At T0 = 0.5 both the static state and a rolling orbit (v̄ = {_f(m.rolling_speed)}) are attractors. "
             f"Over the grid of initial conditions, {m.share(1):.0%} roll, {m.share(0):.0%} stop, "
             f"{m.share(2):.0%} did not converge.\n\n![basins](basins.png)\n\n"
-            "Hysteresis: T0 stepped from 0.8 down to 0.3 and back, each run from the previous run's attractor. "
-            "Going down the car rolls to the continuation's critical value "
-            f"({_label('limit_temperature', t0.values[0]) if t0.values else '–'}); coming back from rest it stays "
-            "at rest, because a wheel at rest with no lit tube feels no torque. Bistable at T0 = "
-            + (", ".join(f"{v:g}" for v in bistable) or "none") + ".\n\n![hysteresis](hysteresis.png)",
+            "Hysteresis: T0 stepped from 0.8 down to 0.3 and back, each run from the previous run's attractor, "
+            f"in steps of 0.05, then, after {len(HYSTERESIS_APPROACH)} values approaching it, {HYSTERESIS_FINE:g} over "
+            f"±{HYSTERESIS_SPAN:g} around the continuation's "
+            f"critical value ({_label('limit_temperature', t0.values[0]) if t0.values else '–'}). Going down, the "
+            f"last rolling attractor is at T0 = {end if end is not None else '–'}"
+            + (f" (period 2, after the flip, from {max(doubled):g} down)" if doubled else "")
+            + (f", at {after:g} it is static" if (after := _next_value(h.forward, end)) is not None else "")
+            + "; coming back from rest the car stays at rest, because a wheel at rest "
+            "with no lit tube feels no torque. Bistable from T0 = "
+            + (f"{min(bistable):g} to {max(bistable):g} ({len(bistable)} values)" if bistable else "none")
+            + ".\n\n![hysteresis](hysteresis.png)",
         ))
         self.results["basins"] = m.as_dict()
         self.results["hysteresis"] = h.as_dict()
@@ -411,7 +485,7 @@ class _Reproduction:
             "The limit-cycle solver (shooting on the return map) uses the event-accurate `reference` solver, so "
             "the attractor values do not carry rk4's error. rk4 (the paper's scheme, used by the twin and for "
             "the warm-ups) against it:\n\n![convergence](convergence.png)\n\n" + convergence_table(study)
-            + "\n\n" + study.summary_line(self.settings.dt),
+            + "\n\n" + study.summary_line(self.settings.dt) + "\n\n" + _numerics_away_from_events(self.base),
         ))
         self.results["numerics"] = study.as_dict()
 
@@ -423,33 +497,71 @@ class _Reproduction:
         loo = cal.leave_one_out(points)
         chosen = self.base.replace(mass_ratio=top.mass_ratio, ball_offset=top.ball_offset)
         held_out = cal.out_of_sample(chosen, self.runner, trend_count=7 if self.quick else 11)
+        scored = [c for c in held_out if not cal.is_rolls_check(c)]
+        rolls = [c for c in held_out if cal.is_rolls_check(c)]
         total = cal.claims_total()
-        at_defaults = next((g for g in points if (g.mass_ratio, g.ball_offset) ==
-                            (self.base.mass_ratio, self.base.ball_offset)), None)
+        on_grid = (self.base.mass_ratio, self.base.ball_offset) in {(g.mass_ratio, g.ball_offset) for g in points}
+        at_defaults = [c for c in self.claim_list if c.key.startswith("critical:")]
+        defaults_rolls = [c for c in self.claim_list if cal.is_rolls_check(c)]
+        defaults_scored = [c for c in self.claim_list if not c.key.startswith("critical:")
+                           and not cal.is_rolls_check(c)]
+        where = cal.agreement(points)
+        never = [k for k, v in where.items() if not v]
+        loo_agree = sum(r.agrees for r in loo)
+        chosen_keys = {c.key for c in top.claims if c.agrees}
         self.sections.append((
             "Calibration of M and L0: fitted, left out, and held out",
-            f"Fitted (in sample) on the {total} critical-value claims, from continuation at every grid point "
-            "(α, k_l, k_s mapped from T0 through the x_max collapse). Best: "
-            f"M = {top.mass_ratio:g}, L0 = {top.ball_offset:g} with {top.score}/{total}"
-            + (f"; the current defaults score {at_defaults.score}/{total}" if at_defaults else "")
-            + ". This is an in-sample score and says little by itself.\n\n" + calibration_table(points, total)
+            "The grid was fixed before this fit was run, by a rule that does not know the defaults "
+            "(`DEFAULT_MASS_RATIOS`, `DEFAULT_OFFSETS` in `lce_car_ros/analysis/calibration.py`): M = "
+            "M_wheel/m_ball, which the paper never gives, doubling around equal masses, "
+            f"{{{', '.join(f'{m:g}' for m in ms)}}}; L0 on Table 1's range, {{{', '.join(f'{x:g}' for x in xs)}}}. "
+            f"The defaults (M = {self.base.mass_ratio:g}, L0 = {self.base.ball_offset:g}) were chosen before it "
+            + ("and lie on it.\n\n" if on_grid else "and are not on it; no point was moved to reach them.\n\n")
+            + f"Fitted (in sample) on the {total} critical-value claims, from continuation at every grid point "
+            "(α, k_l, k_s mapped from T0 through the x_max collapse). **The fit chooses "
+            f"M = {top.mass_ratio:g}, L0 = {top.ball_offset:g}** with {top.score}/{total}"
+            f" (ties broken by the mean |log error|, {top.log_error:.4g}). The defaults score "
+            f"{sum(c.agrees for c in at_defaults)}/{len(at_defaults)} on the same claims (from the claims section's "
+            "continuations, not part of the fit). "
+            + ("The fit chooses the defaults." if (top.mass_ratio, top.ball_offset) ==
+               (self.base.mass_ratio, self.base.ball_offset) else
+               "The fit does not choose the defaults; they were kept (their reference trajectories "
+               "in `config/references/` and every twin test are built on them), and the tables below say how "
+               "the two compare.")
+            + " An in-sample score says little by itself.\n\n" + calibration_table(points, total)
             + f"\n\n**Leave one out**: choosing the point without each claim in turn, the left-out claim agrees "
-            f"at the chosen point in {sum(r.agrees for r in loo)} of {len(loo)} rounds.\n\n"
-            "| left out | chosen M | chosen L0 | agrees there |\n|---|---|---|---|\n"
-            + "\n".join(f"| `{r.key}` | {r.mass_ratio:g} | {r.ball_offset:g} | {r.agrees} |" for r in loo)
-            + f"\n\n**Held out**: the claims the fit never saw, at the chosen point: "
-            f"{sum(c.agrees for c in held_out)} of {len(held_out)} agree.\n\n" + claims_table(held_out)
-            + "\n\nThe defaults were kept at M = 1.5, L0 = 2.5 (their reference trajectories and every twin test "
-            "are built on them); the table says how they compare.",
+            f"at the chosen point in {loo_agree} of {len(loo)} rounds.\n\n"
+            "| left out | chosen M | chosen L0 | agrees there | grid points where it agrees |\n|---|---|---|---|---|\n"
+            + "\n".join(f"| `{r.key}` | {r.mass_ratio:g} | {r.ball_offset:g} | {r.agrees} | "
+                        + (", ".join(f"({m:g}, {x:g})" for m, x in where[r.key]) or "none") + " |" for r in loo)
+            + f"\n\nWhy so few: of the {len(loo)} rounds, {len(never)} leave out a claim that agrees at no point of "
+            f"the grid ({', '.join(f'`{k}`' for k in never) or 'none'}), which no choice can predict; "
+            f"{len(loo) - len(never) - loo_agree} leave out a claim that agrees somewhere, but not at the point "
+            f"chosen without it; {loo_agree} predict it. The claims that agree at the fit's choice are "
+            f"{', '.join(f'`{k}`' for k in sorted(chosen_keys)) or 'none'}. The x_max collapse above shows why the "
+            "threshold claims cannot share one best point (T0, α, k_l and k_s claim four different x_max): a "
+            f"point that fits some of them fits the others worse. This is the out-of-sample figure: "
+            f"{loo_agree}/{len(loo)}.\n\n"
+            f"**Held out, scored**: the claims the fit never saw, at the chosen point, without the `rolls:` checks: "
+            f"{sum(c.agrees for c in scored)} of {len(scored)} agree (at the defaults "
+            f"{sum(c.agrees for c in defaults_scored)} of {len(defaults_scored)}).\n\n" + claims_table(scored)
+            + f"\n\n**`rolls:` checks, apart**: one-sided (the model must roll where the paper draws a limit "
+            f"cycle), and passed by the base case almost whatever M and L0 are, so they are not evidence for "
+            f"the fit. At the chosen point {sum(c.agrees for c in rolls)} of {len(rolls)} pass (at the defaults "
+            f"{sum(c.agrees for c in defaults_rolls)} of {len(defaults_rolls)}).\n\n" + claims_table(rolls),
         ))
         self.results["calibration"] = {
+            "grid_mass_ratios": list(ms), "grid_offsets": list(xs), "defaults_on_grid": on_grid,
             "grid": [g.as_dict() for g in points], "leave_one_out": [r.as_dict() for r in loo],
-            "held_out": [c.as_dict() for c in held_out],
+            "agrees_at": {k: [list(p) for p in v] for k, v in where.items()},
+            "held_out": [c.as_dict() for c in scored], "rolls_checks": [c.as_dict() for c in rolls],
+            "defaults_critical_score": sum(c.agrees for c in at_defaults),
         }
         agree = sum(c.agrees for c in self.claim_list)
         self.results["summary"] = {
             "agree": agree, "total": len(self.claim_list), "best_mass_ratio": top.mass_ratio,
             "best_ball_offset": top.ball_offset, "best_score": top.score, "fit_total": total,
-            "loo_agree": sum(r.agrees for r in loo),
-            "held_out_agree": sum(c.agrees for c in held_out), "held_out_total": len(held_out),
+            "loo_agree": loo_agree,
+            "held_out_agree": sum(c.agrees for c in scored), "held_out_total": len(scored),
+            "rolls_agree": sum(c.agrees for c in rolls), "rolls_total": len(rolls),
         }

@@ -93,6 +93,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                      help="record the run into this new MCAP bag directory (default: runs/<UTC timestamp>)")
     rec.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--processes", action="store_true", help="run the three nodes as three child processes")
+    p.add_argument("--no-respawn", action="store_true",
+                   help="with --processes: end the run when a node process dies (default: start it again, at most "
+                        "3 times; it rejoins from its snapshot)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--quiet", action="store_true", help="no status lines while running")
     p.add_argument("--foxglove", metavar="PORT", nargs="?", const=str(FOXGLOVE_PORT), default=None,
@@ -280,6 +283,7 @@ def _default_bag() -> Path:
 
 
 def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
+    from lce_car_ros.nodes._dds import dds_output_to_stderr, require_startable
     from lce_car_ros.nodes._lockstep import SystemExitError
     from lce_car_ros.nodes.sim import (
         DEFAULT_DURATION,
@@ -289,6 +293,7 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
         run_twin,
     )
 
+    require_startable()  # a domain id or DDS profile that cannot start: one line, exit 2, before any file
     settings = ros_arg_settings(args)
     parameters = settings.parameters
     duration = _finite("duration", _run_option(args, "duration", settings, DEFAULT_DURATION), 0.0, 1e9,
@@ -302,6 +307,8 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
     if duration > 0 and duration < exchange_dt:
         raise UsageError(f"--duration: got {duration!r}; allowed: 0 or at least --exchange-dt ({exchange_dt!r})")
     bag = None
+    if args.bag is not None and not args.bag.strip():
+        raise UsageError(f"--bag: got {args.bag!r}; allowed: a new directory path (or --no-record)")
     if args.bag:
         bag = Path(args.bag)
         if bag.exists():
@@ -310,6 +317,7 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
         bag = _default_bag()
     config = SimConfig(parameters=parameters, duration=duration, exchange_dt=exchange_dt, substep=substep, rtf=rtf,
                        processes=args.processes, bag=bag, ros_args=tuple(args.ros_args), quiet=args.quiet,
+                       respawns=0 if args.no_respawn else SimConfig.respawns,
                        keep_arrays=False, summary_rows=SUMMARY_ROWS)
 
     def status(result: TwinResult, wall: float) -> None:
@@ -333,7 +341,8 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
         print(f"{prog}: Foxglove live view on {live.url} (in Foxglove: Open connection → Foxglove WebSocket)",
               file=sys.stderr, flush=True)
     try:
-        result = run_twin(config, on_status=status, attach=[live.attach] if live is not None else [])
+        with dds_output_to_stderr():  # Fast DDS logs on stdout; stdout holds only sim's own output
+            result = run_twin(config, on_status=status, attach=[live.attach] if live is not None else [])
     except RuntimeError as exc:
         if type(exc).__name__ != "UnknownROSArgsError":  # rclpy's, raised by rclpy.init
             raise LceCarError(str(exc)) from None
@@ -367,6 +376,7 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
         "interrupted": result.interrupted,
         # ResetSimulation calls taken: the summary and exchanges are of the segment since the last
         "resets": result.resets,
+        "respawned": result.respawned,
         "summary_from": result.builder.window_start if result.builder is not None else 0.0,
         "run_id": result.run_id,
         "foreign_messages": result.foreign_total,
@@ -397,7 +407,8 @@ def run(args: argparse.Namespace, prog: str = "lce-car sim") -> int:
 
         print(f"pattern      {payload['pattern'] or '-'}{'  (interrupted)' if result.interrupted else ''}")
         if attractor is None:
-            print("attractor    - (interrupted, or parameters changed during the run: lce-car analyze BAG finds it)")
+            found_by = f"lce-car analyze {bag} finds it" if bag is not None else "not recorded (--no-record)"
+            print(f"attractor    - (interrupted, or parameters changed during the run; {found_by})")
         elif attractor["converged"]:
             print(f"attractor    {attractor['pattern']}: v̄ {fmt(attractor['mean_speed'])} L_i/τ, "
                   f"A {fmt(attractor['amplitude'])} L_i, period {fmt(attractor['period'])} τ "

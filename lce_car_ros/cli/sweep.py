@@ -12,7 +12,7 @@ from pathlib import Path
 
 from lce_car_ros.analysis.pool import ANALYSIS_SETTINGS, Pool
 from lce_car_ros.analysis.report import plot_sweep
-from lce_car_ros.analysis.sweeps import LIMIT_CYCLE_VALUES, limit_cycles, sweep, sweep_cases
+from lce_car_ros.analysis.sweeps import LIMIT_CYCLE_VALUES, limit_cycle_panel, sweep, sweep_cases
 from lce_car_ros.cli._common import (
     UsageError,
     add_parameter_options,
@@ -98,10 +98,10 @@ def run(args: argparse.Namespace) -> int:
     with make_pool(args) as pool:
         result = sweep(args.name, args.start, args.stop, args.count, base, pool.runner(settings, label="sweep"))
         values = [v for v in LIMIT_CYCLE_VALUES.get(result.name, ()) if args.start <= v <= args.stop]
-        cycles = (limit_cycles(result.name, values, base, pool.runner(settings, label="limit cycles"))
-                  if out_dir is not None and values else [])
+        cycles, absent = (limit_cycle_panel(result.name, values, base, pool.runner(settings, label="limit cycles"))
+                          if out_dir is not None and values else ([], []))
     if out_dir is not None:
-        plot_sweep(result, new_path(out_dir, f"sweep_{result.name}.png"), cycles)
+        plot_sweep(result, new_path(out_dir, f"sweep_{result.name}.png"), cycles, absent)
     if args.json:
         print_json({**result.as_dict(), "t_end": settings.t_end, "dt": settings.dt})
     else:

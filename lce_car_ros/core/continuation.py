@@ -9,12 +9,22 @@
 * **Fold** (saddle-node of cycles): dq/ds changes sign along the branch; the value is the
   vertex of the parabola through the three points around it.
 * **Touch**: the orbit's smallest ω reaches 0, where stiction can catch the wheel; located by
-  bisection in the parameter (the orbit re-solved by shooting at each trial value).
+  bisection in the parameter (the orbit re-solved by shooting at each trial value) to
+  :data:`CHANGE_TOLERANCE`, and reported only where a converged orbit that touches was seen
+  (a corrector that fails is not a touch).
 * **Static branch**: a wheel at rest at angle θ, its ropes settled (lit T0, dark 0), stays at
   rest while |M_F(θ)| ≤ 2 g δ M. The branch exists where some θ satisfies this; its
   ``holding`` fraction is the share of rest angles in a cycle that do.
 * **Flip / torus**: a real multiplier through −1 (period doubling) or a complex pair through
-  the unit circle, located by interpolating the leading multiplier's modulus to 1.
+  the unit circle, bisected in the parameter to :data:`CHANGE_TOLERANCE` (relative).
+* **Lost** (after a flip or torus): the attractor that takes over is followed from the stable
+  orbit at the flip in steps of :data:`FOLLOW_STEP` · |flip − start|, each searched from the
+  previous one's state (period 1 or 2), and its end bracketed by :data:`FOLLOW_BISECTIONS`
+  halvings. The end is classified (:class:`EndKind`): *subcritical* (nothing rolling is found
+  past the flip: the end is the flip), *touch* (the last rolling orbit stops within its
+  cycle), *fold* (the wheel rests past the end although the orbit never reached ω = 0) or
+  *cascade* (no 1- or 2-cycle attractor converges past it). The steps depend on the start and
+  the flip, never on the stop: any stop past the end gives the same end.
 * **Critical value**: the first fold, touch or flip met when following the stable rolling
   branch from the rolling end of the range, i.e. where the stable rolling orbit is lost; it
   depends on neither initial conditions nor run length. (Near T0's threshold the flip comes
@@ -38,6 +48,7 @@ from lce_car_ros.core.limit_cycle import (
     SearchBudget,
     SectionPoint,
     find_attractor,
+    multipliers,
     relative_residual,
     settled_state,
     shoot,
@@ -54,10 +65,10 @@ MIN_STEP = 1.0e-5
 MAX_CORRECTOR = 8
 DEFAULT_MAX_POINTS = 200
 STATIC_ANGLES = 2048
-NEAR_TOUCH = 0.05  # a lost orbit whose smallest speed was below this share of v̄ counts as touching
-FOLLOW_STEP = 1e-3  # past a flip, the attractor is followed in steps of this share of the range
+FOLLOW_STEP = 1e-3  # past a flip, the attractor is followed in steps of this share of |flip − start|
 FOLLOW_STEPS = 100
-FOLLOW_BISECTIONS = 10
+FOLLOW_BISECTIONS = 10  # the end of the followed attractor is bracketed to FOLLOW_STEP·|flip − start| / 2**10
+CHANGE_TOLERANCE = 1e-7  # relative: a change of stability (flip, torus) is bisected to this share of its value
 # Near a flip the returns contract slowly (a multiplier near −1): an attractor that has not
 # converged within this budget counts as lost, so LOST may fall slightly early, never late.
 FOLLOW_BUDGET = SearchBudget(max_returns=150, retry_every=25)
@@ -95,11 +106,24 @@ class BranchPoint:
         }
 
 
+class EndKind(enum.Enum):
+    """How the rolling attractor followed past a flip ends (:data:`BifurcationKind.LOST`)."""
+
+    SUBCRITICAL = "subcritical"  # nothing rolling takes over past the flip: the wheel comes to rest there
+    TOUCH = "touch"  # its orbit stops within a cycle (ω_min = 0), and past the end stiction holds the wheel
+    FOLD = "fold"  # past the end the wheel rests, though the orbit never reached ω = 0 (a fold of cycles)
+    # past the end no 1- or 2-cycle attractor converges within FOLLOW_BUDGET (further doublings,
+    # chaos, or convergence too slow to tell): named, not hidden
+    CASCADE = "cascade"
+
+
 @dataclass(frozen=True)
 class Bifurcation:
     kind: BifurcationKind
     value: float
     mean_speed: float
+    end: EndKind | None = None  # for LOST: what happens there
+    cycles: int = 1  # for LOST: the followed attractor's cycles (2 after a flip) at the end
 
 
 @dataclass(frozen=True)
@@ -159,8 +183,10 @@ class Branch:
         bistable = self.bistable_range
         return {
             "name": self.name, "start": self.start, "stop": self.stop,
-            "critical": None if c is None else {"kind": c.kind.value, "value": c.value},
-            "bifurcations": [{"kind": b.kind.value, "value": b.value, "mean_speed": b.mean_speed}
+            "critical": None if c is None else {"kind": c.kind.value, "value": c.value,
+                                                "end": None if c.end is None else c.end.value},
+            "bifurcations": [{"kind": b.kind.value, "value": b.value, "mean_speed": b.mean_speed,
+                              "end": None if b.end is None else b.end.value, "cycles": b.cycles}
                              for b in self.bifurcations],
             "bistable_range": None if bistable is None else list(bistable),
             "end_reason": self.end_reason,
@@ -319,11 +345,18 @@ def _stability_change(a: BranchPoint, b: BranchPoint) -> Bifurcation | None:
     return Bifurcation(kind, value, speed)
 
 
-def _touch_value(problem: _Problem, good: FloatArray, q_bad: float) -> float:
-    """Bisect between a point whose orbit keeps ω > 0 and a value where it touches or stops."""
+def _touch_value(problem: _Problem, good: FloatArray, q_bad: float) -> tuple[float, bool]:
+    """Bisect between a point whose orbit keeps ω > 0 and a value where it touches, stops or is not
+    found, to :data:`CHANGE_TOLERANCE` (relative). Returns the value and whether an orbit that
+    touches ω = 0 was actually seen (a converged orbit with a stop or ω_min ≤ 0): only then is
+    it a touch; where the orbit is merely not found it is not called one."""
     lo_q, hi_q = float(good[-1]), q_bad
     z = good[:-1]
-    for _ in range(12):
+    seen = False
+    tolerance = CHANGE_TOLERANCE * max(abs(problem.value(lo_q)), abs(problem.value(hi_q)))
+    for _ in range(60):
+        if abs(problem.value(hi_q) - problem.value(lo_q)) <= tolerance:
+            break
         mid = 0.5 * (lo_q + hi_q)
         pmap = problem.pmap(mid)
         if pmap is None:
@@ -334,47 +367,102 @@ def _touch_value(problem: _Problem, good: FloatArray, q_bad: float) -> float:
         if shot.converged:
             c = pmap(shot.point, sample_dt=0.005)
             touched = c.end is None or c.stops > 0 or c.omega_min <= 0.0
+            seen = seen or touched
         if touched:
             hi_q = mid
         else:
             lo_q, z = mid, shot.point.vector
-    return problem.value(0.5 * (lo_q + hi_q))
+    return problem.value(0.5 * (lo_q + hi_q)), seen
+
+
+def _refine_change(problem: _Problem, stable: BranchPoint, unstable: BranchPoint,
+                   kind: BifurcationKind) -> tuple[Bifurcation, BranchPoint]:
+    """Bisect a change of stability between two branch points to :data:`CHANGE_TOLERANCE` (relative):
+    at each trial value the orbit is re-solved by shooting from the stable side's and its
+    multipliers decide. Returns the change and the stable orbit at the bracket's stable end, so
+    that what follows depends on the branch's steps (and so on the range) only within the tolerance."""
+    lo, hi = stable.value, unstable.value
+    good = stable
+    tolerance = CHANGE_TOLERANCE * max(abs(lo), abs(hi))
+    while abs(hi - lo) > tolerance:
+        mid = 0.5 * (lo + hi)
+        try:
+            pmap = ReturnMap(problem.base.replace(**{problem.name: mid}))
+        except ParameterError:
+            hi = mid
+            continue
+        shot = shoot(pmap, SectionPoint(problem.direction, good.section))
+        mults = multipliers(pmap, shot.point) if shot.converged else ()
+        if mults and all(abs(m) < 1.0 for m in mults):
+            c = pmap(shot.point)
+            lo = mid
+            good = BranchPoint(
+                value=mid, section=shot.point.z, mean_speed=pmap.parameters.wheel_radius * c.dtheta / c.period,
+                amplitude=good.amplitude, period=c.period, min_speed=good.min_speed, multipliers=mults,
+            )
+        else:
+            hi = mid
+    return Bifurcation(kind, 0.5 * (lo + hi), good.mean_speed), good
 
 
 def _follow_attractor(problem: _Problem, last: BranchPoint, *, step: float = FOLLOW_STEP,
                       max_steps: int = FOLLOW_STEPS) -> Bifurcation | None:
-    """Past a flip: step the parameter on from the last stable orbit, each attractor searched from
-    the previous one's state, and bisect where it stops rolling (None if it never does in range)."""
+    """Past a flip: step the parameter on from the stable orbit at the flip, each attractor searched
+    from the previous one's state, and bisect where it stops rolling (None if it never does in range).
+
+    The steps are ``step`` · |flip − start| in the parameter: fixed by the start and the flip, not by
+    the range's stop (continuing to any stop past the end gives the same end)."""
     q = (last.value - problem.start) / (problem.stop - problem.start)
+    step = step * abs(q)
     p_last = problem.base.replace(**{problem.name: last.value})
     state = ReturnMap(p_last).state_on(SectionPoint(problem.direction, last.section))
-    good_q, good_state, speed = q, state, last.mean_speed
+    good_q, good_state = q, state
+    good: Attractor | None = None
     for _ in range(max_steps):
         trial = good_q + step
         if trial > 1.0 or problem.pmap(trial) is None:
             return None
         a = _attractor_at(problem, trial, good_state)
-        if a is None:
-            lo_q, hi_q = good_q, trial
+        if not _rolls(a):
+            lo_q, hi_q, bad = good_q, trial, a
             for _ in range(FOLLOW_BISECTIONS):
                 mid = 0.5 * (lo_q + hi_q)
                 b = _attractor_at(problem, mid, good_state)
-                if b is None:
-                    hi_q = mid
+                if not _rolls(b):
+                    hi_q, bad = mid, b
                 else:
                     p_mid = problem.base.replace(**{problem.name: problem.value(mid)})
-                    lo_q, good_state, speed = mid, settled_state(p_mid, b), b.mean_speed
-            return Bifurcation(BifurcationKind.LOST, problem.value(0.5 * (lo_q + hi_q)), speed)
-        good_q, speed = trial, a.mean_speed
+                    lo_q, good_state, good = mid, settled_state(p_mid, b), b
+            speed = last.mean_speed if good is None else good.mean_speed
+            if not bad.converged:  # just past the end the motion may leave too slowly to tell: a step past it
+                bad = a if a.converged else find_attractor(
+                    problem.base.replace(**{problem.name: problem.value(trial)}), good_state)
+            return Bifurcation(BifurcationKind.LOST, problem.value(0.5 * (lo_q + hi_q)), speed,
+                               end=_end_kind(good, bad), cycles=1 if good is None else good.cycles)
+        good_q, good = trial, a
         good_state = settled_state(problem.base.replace(**{problem.name: problem.value(trial)}), a)
     return None
 
 
-def _attractor_at(problem: _Problem, q: float, start: WheelState) -> Attractor | None:
-    """The converged rolling attractor at q from ``start``, or None (static, not converged)."""
+def _end_kind(good: Attractor | None, bad: Attractor) -> EndKind:
+    """What ends the followed attractor, from the last rolling one and the first that is not."""
+    if not bad.converged:
+        return EndKind.CASCADE
+    if good is None:
+        return EndKind.SUBCRITICAL
+    if good.min_speed <= 0.0:
+        return EndKind.TOUCH  # the orbit's cycle contains a stop (ω = 0 reached exactly, events)
+    return EndKind.FOLD
+
+
+def _rolls(a: Attractor) -> bool:
+    return a.converged and a.pattern is Pattern.SELF_PROPULSION
+
+
+def _attractor_at(problem: _Problem, q: float, start: WheelState) -> Attractor:
+    """The attractor at q searched from ``start`` (within :data:`FOLLOW_BUDGET`)."""
     p = problem.base.replace(**{problem.name: problem.value(q)})
-    a = find_attractor(p, start, FOLLOW_BUDGET)
-    return a if a.converged and a.pattern is Pattern.SELF_PROPULSION else None
+    return find_attractor(p, start, FOLLOW_BUDGET)
 
 
 def _rolling_start(base: Parameters, name: str, value: float) -> Attractor | None:
@@ -429,9 +517,11 @@ def continue_orbit(
                 break
             q_bad = float((x + 2 * MIN_STEP * t)[-1])
             last = points[-1]
-            if last.min_speed < NEAR_TOUCH * last.mean_speed and problem.pmap(q_bad) is not None:
-                value = _touch_value(problem, x, q_bad)
-                bifurcations.append(Bifurcation(BifurcationKind.TOUCH, value, last.mean_speed))
+            if problem.pmap(q_bad) is not None:
+                value, seen = _touch_value(problem, x, q_bad)
+                if seen:  # an orbit touching ω = 0 was found there: a touch, not a guess from v̄
+                    bifurcations.append(Bifurcation(BifurcationKind.TOUCH, value, last.mean_speed))
+                    reason = "the orbit touches ω = 0 (stiction can catch it)"
             break
         x_new, g, jac = corrected
         pt = _point(problem, x_new, jac)
@@ -442,7 +532,7 @@ def continue_orbit(
                 break
             continue
         if pt.min_speed <= 0.0:
-            value = _touch_value(problem, x, float(x_new[-1]))
+            value, _ = _touch_value(problem, x, float(x_new[-1]))  # x_new's orbit itself touches
             bifurcations.append(Bifurcation(BifurcationKind.TOUCH, value, points[-1].mean_speed))
             reason = "the orbit touches ω = 0 (stiction can catch it)"
             break
@@ -464,9 +554,12 @@ def continue_orbit(
     else:
         reason = f"stopped after {max_points} points"
     if bifurcations and bifurcations[0].kind in (BifurcationKind.FLIP, BifurcationKind.TORUS):
-        stable = [pt for pt in points if pt.stable and (pt.value - bifurcations[0].value) * (hi - lo) <= 0]
-        if stable:
-            lost = _follow_attractor(problem, stable[-1])
+        first_change = bifurcations[0]
+        stable = [pt for pt in points if pt.stable and (pt.value - first_change.value) * (hi - lo) <= 0]
+        beyond = [pt for pt in points if not pt.stable and (pt.value - first_change.value) * (hi - lo) >= 0]
+        if stable and beyond:
+            bifurcations[0], at_change = _refine_change(problem, stable[-1], beyond[0], first_change.kind)
+            lost = _follow_attractor(problem, at_change)
             if lost is not None:
                 bifurcations.append(lost)
     values = np.linspace(min(start, stop), max(start, stop), static_points)

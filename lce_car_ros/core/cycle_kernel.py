@@ -98,6 +98,24 @@ def next_edge(theta: float, direction: float, zone: float, phases: FloatArray, h
     return nearest
 
 
+@njit(cache=True)
+def brake_bound(start_temps: FloatArray, target: FloatArray, packed: FloatArray) -> tuple[float, float]:
+    """(D, c) with sgn ω · dω/dt ≥ −(D + c·|ω|) over a segment whose temperatures relax from
+    ``start_temps`` to ``target``: |drive| ≤ g Σ max|x_i| and β Σ (x_i + L0)² is at most its larger
+    end value (each x_i is monotone in t, (x + L0)² convex). The reference solver's bound too."""
+    gain = packed[P_GAIN]
+    offset = packed[P_OFFSET]
+    drive = 0.0
+    spread = 0.0
+    for i in range(start_temps.shape[0]):
+        a = gain * start_temps[i]
+        b = gain * target[i]
+        drive += max(abs(a), abs(b))
+        spread += max((a + offset) ** 2, (b + offset) ** 2)
+    inertia = packed[P_INERTIA]
+    return (packed[P_GRAVITY] * drive + packed[P_STICTION]) / inertia, packed[P_DAMPING] * spread / inertia
+
+
 # Dormand–Prince 5(4) coefficients.
 _C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
 _A = np.array([
@@ -115,10 +133,15 @@ _E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 52
 @njit(cache=True)
 def _segment(theta: float, span: float, y0: FloatArray, y: FloatArray, phases: FloatArray,
              target: FloatArray, start_temps: FloatArray, t_start: float, packed: FloatArray, direction: float,
-             omega_floor: float) -> float:
+             omega_floor: float, drag: float, damp_rate: float) -> float:
     """Dormand–Prince 5(4) in θ over ``span`` from ``y0`` into ``y``, error per step within
     rtol = atol = :data:`TOLERANCE`, the last step ending on the edge exactly. Returns the slowest
-    ω·sgn ω at the steps, or −1 when it fell below ``omega_floor`` or the step budget ran out."""
+    ω·sgn ω at the steps, or −1 when it fell below ``omega_floor`` or the step budget ran out.
+
+    No step is longer than half of s²/(2(D + c s)), s = ω·sgn ω at its start, D = ``drag``,
+    c = ``damp_rate`` (:func:`brake_bound`): since sgn ω · dω/dt ≥ −(D + c s), the wheel needs at
+    least that angle to stop, so the exact solution cannot stop (and θ cannot turn) inside a step,
+    whatever the step controller proposes."""
     k = np.empty((7, 5))
     yk = np.empty(5)
     for c in range(5):
@@ -132,6 +155,8 @@ def _segment(theta: float, span: float, y0: FloatArray, y: FloatArray, phases: F
     for _ in range(MAX_STEPS):
         if done >= total:
             return float(slowest)
+        speed = y[1] * direction
+        h = min(h, 0.25 * speed * speed / (drag + damp_rate * speed))
         last = done + h >= total * (1.0 - 1e-15)
         step = total - done if last else h
         hs = sense * step
@@ -217,7 +242,9 @@ def cycle_kernel_jit(
         y0[2] = works[0]
         y0[3] = works[1]
         y0[4] = works[2]
-        slow = _segment(theta, span, y0, fine, phases, target, start_temps, t_start, packed, direction, omega_floor)
+        drag, damp_rate = brake_bound(start_temps, target, packed)
+        slow = _segment(theta, span, y0, fine, phases, target, start_temps, t_start, packed, direction, omega_floor,
+                        drag, damp_rate)
         if slow < 0.0:
             return 1, t, theta, omega, temps, lit, works, t_min, t_max, speed_min, -1
         speed_min = min(speed_min, slow)

@@ -51,7 +51,7 @@ from lce_car_ros.core.solvers.base import (
     Trajectory,
 )
 from lce_car_ros.core.solvers.compiled import kernels
-from lce_car_ros.core.solvers.reference import ReferenceRun, WheelState
+from lce_car_ros.core.solvers.reference import ReferenceRun, WheelState, zones_ahead, zones_at
 
 TOLERANCE = 1.0e-9  # relative: |P(z) − z|∞ / |z|∞ (shooting) or the extrapolated distance (returns)
 JACOBIAN_STEP = 1.0e-6  # relative finite-difference step of the Newton Jacobian
@@ -60,7 +60,6 @@ WARMUP_RETURNS = 3
 MAX_NEWTON = 12
 MAX_RETURNS = 3000
 RETRY_EVERY = 40
-MAX_SECONDS = 30.0  # wall-clock budget of one search (cycles near a stop go through the slower reference solver)
 MAX_CYCLE_TIME = 500.0  # τ: a cycle that takes longer (without the wheel stopping for good) is not a rolling cycle
 RTOL = ATOL = 1.0e-12
 FAST_FLOOR = 1e-3  # the compiled kernel hands a cycle back to the reference solver when ω·sgn ω < this × |ω(0)|
@@ -411,14 +410,14 @@ def shoot(
 
 @dataclass(frozen=True)
 class SearchBudget:
-    """Limits of one attractor search."""
+    """Limits of one attractor search, all counts of work (never of time: the same search gives
+    the same answer on an idle machine and under load)."""
 
     warmup_returns: int = WARMUP_RETURNS
     max_newton: int = MAX_NEWTON
     max_returns: int = MAX_RETURNS
     retry_every: int = RETRY_EVERY
     tolerance: float = TOLERANCE
-    max_seconds: float = MAX_SECONDS
 
 
 def _static(cycle: Cycle, evaluations: int, started: float) -> Attractor:
@@ -508,9 +507,7 @@ def final_state(trajectory: Trajectory, parameters: Parameters | None = None) ->
     theta, omega = float(row[COL_THETA]), float(row[COL_OMEGA])
     moving = bool(trajectory.moving_at_end) and omega != 0.0
     direction = 1.0 if omega >= 0.0 else -1.0
-    probe = theta + (direction * 1e-9 if moving else 0.0)
-    n = p.tube_count
-    lit = tuple(bool(kernels().is_lit(probe, TWO_PI * i / n, p.illumination_angle)) for i in range(n))
+    lit = zones_ahead(p, theta, direction) if moving else zones_at(p, theta)
     temps = tuple(float(v) for v in row[COL_TEMPERATURE:])
     return WheelState(float(row[COL_T]), theta, omega if moving else 0.0, temps, lit, moving, direction)
 
@@ -586,8 +583,6 @@ class _Search:
         diffs: dict[int, list[float]] = {lag: [] for lag in lags}
         estimate = math.inf
         for k in range(1, b.max_returns + 1):
-            if time.perf_counter() - self.started > b.max_seconds:
-                return self._fail(estimate, f"no periodic orbit within the {b.max_seconds:g} s budget ({k} returns)")
             c = self.pmap(self.trail[-1])
             if c.stuck:
                 return _static(c, self.pmap.evaluations, self.started)

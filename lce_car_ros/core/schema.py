@@ -242,7 +242,7 @@ class Parameters:
     )
     tube_count: int = _param(
         "n", 2, "1", Interval(1, 64), _E,
-        "Number of tubes, evenly spaced at φ_i = 2π(i−1)/n.",
+        "Number of tubes, evenly spaced at φ_i = 2πi/n (i = 0..n−1).",
         users=(_L,), read_only=True,
     )
     initial_angle: float = _param(

@@ -22,6 +22,11 @@ from lce_car_ros.scene.messages import MARKER_ARRAY_TYPE, MARKERS
 MESSAGE_ENCODING = "cdr"
 SCHEMA_ENCODING = "ros2msg"
 READER_DEPTH = 100  # samples a relay reader holds while its thread is busy; older ones are dropped
+# /clock's reader holds as many as the twin's writer (topics.CLOCK, 5000: 1 s of exchanges at
+# rtf 1 is 200): the server's time and the /clock channel lose no exchange while the relay thread
+# is starved. With 100, a relay held up 0.12 s at --rtf 5 (1000 /clock a second) drops the
+# oldest 14: test_services' play from 0 once saw 75 ms as the first time after play (two busy loops).
+CLOCK_READER_DEPTH = topics.DEPTH
 
 
 @dataclass(frozen=True)
@@ -42,12 +47,13 @@ class Relayed:
         return schemas.full_definition(self.type_name).encode("utf-8")
 
 
-def reader_qos(latched: bool) -> QoSProfile:
-    """A relay reader: reliable, keep-last :data:`READER_DEPTH`; volatile (a live view starts at
-    now, not with the publishers' 5000-sample history) unless ``latched``."""
+def reader_qos(latched: bool, depth: int = READER_DEPTH) -> QoSProfile:
+    """A relay reader: reliable, keep-last ``depth`` (:data:`READER_DEPTH`; /clock's:
+    :data:`CLOCK_READER_DEPTH`); volatile (a live view starts at now, not with the publishers'
+    5000-sample history) unless ``latched``."""
     return QoSProfile(  # type: ignore[no-untyped-call]
         history=HistoryPolicy.KEEP_LAST,
-        depth=READER_DEPTH,
+        depth=depth,
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
     )
@@ -62,7 +68,7 @@ def _stamp_kind(type_name: str) -> str:
 def relayed() -> tuple[Relayed, ...]:
     """Every channel of the live view, in the order of the registry. The change records and
     /robot_description are read transient-local (published at the start, or once)."""
-    latched = (topics.PARAMETER_CHANGES.name, topics.ROBOT_DESCRIPTION.name)
+    latched = (topics.PARAMETER_CHANGES.name, topics.ROBOT_DESCRIPTION.name, "/tf_static")
     out = [Relayed(t.name, t.type_name, (t,), latched=t.name in latched, stamp=_stamp_kind(t.type_name))
            for t in (*topics.TOPICS, *topics.LIVE_SCENE) if t.name != MARKERS]
     # the markers are built here from the lockstep arrays (as the recorder does), not relayed

@@ -1,5 +1,11 @@
 """The live view: a Foxglove WebSocket server (foxglove-sdk) and the rclpy node that feeds it.
 
+The public address is the subprotocol adapter's (:mod:`lce_car_ros.foxglove.compat`: clients
+offering ``foxglove.websocket.v1`` are served as well as ``foxglove.sdk.v1`` ones); the SDK's
+server listens on an ephemeral loopback port behind it. Dead clients are logged once each and
+rate-limited (:mod:`~lce_car_ros.foxglove.logs`); the heap is trimmed after clients leave
+(:mod:`~lce_car_ros.foxglove.memory`).
+
 :func:`bind` starts the server before the twin (so a port in use is one line before anything
 else starts, a bag directory included); :meth:`LiveView.attach` is the factory ``lce-car sim``
 passes to :func:`lce_car_ros.nodes.sim.run_twin`. It creates the relay node in the twin's rclpy
@@ -22,6 +28,7 @@ offered as Foxglove services through the relay's clients (:mod:`~lce_car_ros.fox
 from __future__ import annotations
 
 import contextlib
+import errno
 import queue
 import threading
 import time
@@ -42,7 +49,18 @@ from std_msgs.msg import Float64MultiArray
 
 from lce_car_ros.bag.cdr import float64_array, leading_stamp_ns
 from lce_car_ros.core.errors import LceCarError
-from lce_car_ros.foxglove.channels import MESSAGE_ENCODING, SCHEMA_ENCODING, Relayed, reader_qos, relayed
+from lce_car_ros.core.schema import Parameters
+from lce_car_ros.foxglove import logs
+from lce_car_ros.foxglove.channels import (
+    CLOCK_READER_DEPTH,
+    MESSAGE_ENCODING,
+    SCHEMA_ENCODING,
+    Relayed,
+    reader_qos,
+    relayed,
+)
+from lce_car_ros.foxglove.compat import SubprotocolAdapter
+from lce_car_ros.foxglove.memory import HeapTrimmer
 from lce_car_ros.foxglove.parameters import SEPARATOR, ParameterBridge, guarded, to_foxglove
 from lce_car_ros.foxglove.services import SimControlBridge, services
 from lce_car_ros.nodes import topics
@@ -52,6 +70,7 @@ from lce_car_ros.scene.live import LiveScene
 from lce_car_ros.scene.messages import MARKERS
 
 DEFAULT_HOST = "127.0.0.1"
+INTERNAL_HOST = "127.0.0.1"  # the SDK's own server listens here, on an ephemeral port, behind the adapter
 DEFAULT_PORT = 8765
 FAILURE_FLUSH_S = 0.3  # wall s the SDK gets to send the failures of calls a close ended
 SERVER_NAME = "lce_car_ros"
@@ -133,6 +152,7 @@ class LiveView:
         self.parameters: ParameterBridge | None = None
         self.sim_control: SimControlBridge | None = None
         self.closed = False
+        logs.install()  # one line per dead client, rate-limited (the SDK logs one per message it fails to send)
         self._context = foxglove.Context()
         self.relayed = {r.name: r for r in relayed()}
         self.channels = {
@@ -140,20 +160,28 @@ class LiveView:
                                      message_encoding=MESSAGE_ENCODING, context=self._context)
             for r in self.relayed.values()
         }
-        try:
-            self.server = foxglove.start_server(
-                name=SERVER_NAME, host=host, port=port,
-                capabilities=[Capability.Parameters, Capability.Services, Capability.Time],
-                server_listener=_Listener(self), context=self._context,
-                services=services(lambda: self.sim_control, lambda: self.closed))
-        except RuntimeError as exc:
-            reason = str(exc).removeprefix("FoxgloveError: ")
-            in_use = "in use" in reason
+        try:  # the public address: the adapter that serves both subprotocols (foxglove/compat.py)
+            self.adapter = SubprotocolAdapter(host, port, 0)
+        except OSError as exc:
+            reason = exc.strerror or str(exc)
+            in_use = exc.errno == errno.EADDRINUSE or "in use" in reason
             option, hint = (("--foxglove", "choose another with --foxglove PORT, or stop the program that listens "
                              "there") if in_use else ("--foxglove-host", "allowed: an address of this host "
                                                       f"(default {DEFAULT_HOST})"))
             raise LiveViewError(f"{option}: cannot listen on {Address(host, port).url}: {reason}; {hint}") from None
-        self.address = Address(host, self.server.port)
+        try:  # the SDK's server, on loopback only, behind the adapter
+            self.server = foxglove.start_server(
+                name=SERVER_NAME, host=INTERNAL_HOST, port=0,
+                capabilities=[Capability.Parameters, Capability.Services, Capability.Time],
+                server_listener=_Listener(self), context=self._context,
+                services=services(lambda: self.sim_control, lambda: self.closed))
+        except RuntimeError as exc:
+            self.adapter.close(flush_s=0.0)
+            reason = str(exc).removeprefix("FoxgloveError: ")
+            raise LiveViewError(f"--foxglove: cannot start the live view's server on {INTERNAL_HOST}: {reason}") \
+                from None
+        self.adapter.upstream_port = self.server.port
+        self.address = Address(host, self.adapter.port)
         self._relay: _Relay | None = None
 
     @property
@@ -182,8 +210,17 @@ class LiveView:
         if self._relay is not None:
             self._relay.close()
         self.server.stop()
+        self.adapter.close()  # after the server: its close frames still go out
         for channel in self.channels.values():
             channel.close()
+
+
+def relay_scene(parameters: Parameters, every: int) -> LiveScene:
+    """The relay's scene of a twin started with ``parameters``: θ(0) = their initial_angle, so the
+    label's v̄ so far, R (θ − θ(0)) / t, is known when the view starts mid-run (a client that
+    subscribes after the lockstep history has moved past k = 0; it read "v̄ = -" then). A reset's
+    (or SetEntityState's) exchange 0, when it comes, sets θ(0) afresh."""
+    return LiveScene(parameters, every, theta0=float(parameters.initial_angle))
 
 
 class _Relay:
@@ -197,12 +234,13 @@ class _Relay:
         self.parameters = ParameterBridge(self.node, self.node.get_namespace())
         self.sim_control = SimControlBridge(self.node)
         self.clock_ns = 0
-        self.scene = LiveScene(config.parameters, view.scene_every)
+        self.scene = relay_scene(config.parameters, view.scene_every)
         self._subscribers: dict[str, int] = {}  # channel → clients subscribed
+        self.heap = HeapTrimmer()
         self._subscriptions: dict[str, list[Any]] = {}
         clock = topics.CLOCK
         self._clock = self.node.create_subscription(clock.message_class, clock.ros_name, self._on_clock,
-                                                    reader_qos(False), raw=True)
+                                                    reader_qos(False, CLOCK_READER_DEPTH), raw=True)
         self._events = self.node.create_subscription(ParameterEvent, "/parameter_events", self._on_parameter_event,
                                                      qos_profile_parameter_events)
         self._executor = make_executor(context)
@@ -214,6 +252,7 @@ class _Relay:
     def _spin(self) -> None:
         while not self._stop.is_set():
             self._take_requests()
+            self.heap.poll()
             try:
                 self._executor.spin_once(timeout_sec=SPIN_S)
             except (ExternalShutdownException, RuntimeError):
@@ -228,6 +267,8 @@ class _Relay:
             r = self.view.relayed.get(name)
             if r is None:
                 continue
+            if change < 0:
+                self.heap.left()  # a client unsubscribed or went: give its queues' pages back soon
             count = max(0, self._subscribers.get(name, 0) + change)
             self._subscribers[name] = count
             if name == topics.CLOCK.name:

@@ -1,4 +1,4 @@
-"""The lockstep protocol shared by the three nodes (docs/twin.md, "Lockstep").
+"""The lockstep protocol shared by the three nodes (docs/twin.md, "Lockstep protocol").
 
 A node processes exchange k only when (1) its input array for k has arrived and (2) it holds
 every change record that the input's revision counters announce (and, for k = 0, the start
@@ -493,20 +493,25 @@ class TwinNode(RosNode):
 
     # ------------------------------------------------------------------ reset
     def start_values_known(self) -> dict[str, float | int]:
-        """Every owner's start values (their revision-1 records) over the schema defaults."""
+        """Every owner's start values of this segment over the schema defaults: its latest reset
+        record (the segment's start), else its revision-1 record. A reset record holds the owner's
+        start values; vehicle_odometry's of a SetEntityState holds another initial wheel state."""
         known: dict[str, float | int] = Parameters().as_dict()
         for o in OWNERS:
             if self.records[o]:
-                known.update(self.records[o][0].values)
+                known.update(self.records[o][max(1, self.reset_revision[o]) - 1].values)
         return known
 
-    def start_segment(self, number: int, stamp_s: float) -> None:
+    def start_segment(self, number: int, stamp_s: float, start: dict[str, float | int] | None = None) -> None:
         """Reset number ``number``: back to the start state and start parameters, exchange 0 next;
-        this node's own reset record (its start values) goes out, stamped ``stamp_s``."""
+        this node's own reset record (its start values, ``start`` replacing some of them: a
+        SetEntityState's initial wheel state) goes out, stamped ``stamp_s``."""
         self._enter_segment(number)
         own = self.records[self.ROLE]
-        start = own[0].values if own else start_values(self.ROLE, self._known_parameters())
-        self._publish_record(ChangeRecord(self.ROLE, len(own) + 1, 0, start), reset=number, stamp_s=stamp_s)
+        values = own[0].values if own else start_values(self.ROLE, self._known_parameters())
+        if start:
+            values = tuple((name, start.get(name, value)) for name, value in values)
+        self._publish_record(ChangeRecord(self.ROLE, len(own) + 1, 0, values), reset=number, stamp_s=stamp_s)
         self._drop_stale()
         self.get_logger().info(f"reset {number}: back to the start state and parameters")  # type: ignore[no-untyped-call]
 

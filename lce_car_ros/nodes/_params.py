@@ -55,8 +55,12 @@ def descriptor(s: ParameterSpec) -> ParameterDescriptor:
     d.description = f"{s.symbol} [{s.unit}] {s.description}"
     d.additional_constraints = f"{s.allowed_text()}" + ("; read-only once the twin has started" if s.read_only else "")
     d.read_only = s.read_only
-    # The on-set callback checks the type itself (with the schema's message); exact integers
-    # for float parameters are converted before by the pre-set callback.
+    # Dynamic for the declaration only: a parameter file's value of another type (an integer for a
+    # float, a string) reaches the schema's own check (spec.coerce) and its message, where rclpy
+    # would raise. Once declared, :func:`static_types` makes the type static: with dynamic typing,
+    # rclpy's _apply_descriptor stores the new value's type in the descriptor before the on-set
+    # callback can refuse the value, and `ros2 param describe` said "Type: string" after a refused
+    # `ros2 param set /lce_engine damping foo` (issue 21).
     d.dynamic_typing = True
     if s.kind is Kind.INT:
         d.type = ParameterType.PARAMETER_INTEGER
@@ -66,6 +70,44 @@ def descriptor(s: ParameterSpec) -> ParameterDescriptor:
         d.floating_point_range = [FloatingPointRange(from_value=float(s.allowed.low), to_value=float(s.allowed.high),
                                                      step=0.0)]
     return d
+
+
+def static_types(node: Any, names: Iterable[str]) -> None:
+    """Give each schema parameter in ``names``, declared on ``node`` with :func:`descriptor`, its
+    schema type for good: the descriptor becomes static (``dynamic_typing`` false, ``type`` the
+    schema's) and a declared value of another type (an exact integer for a float, from a parameter
+    file) becomes the schema's. Call it after the declarations and before any on-set callback is
+    added. Read-only parameters keep their descriptor (rclpy refuses a set before it looks at a
+    type, and refuses a new descriptor for them)."""
+    for name in names:
+        s = spec(name)
+        if s.read_only:
+            continue
+        static = descriptor(s)
+        static.dynamic_typing = False
+        value = s.coerce(node.get_parameter(name).value)
+        node.set_descriptor(name, static, to_value_msg(value))
+
+
+def type_refusal(node: Any, p: Any) -> str | None:
+    """Why the value of ``p`` (an ``rcl_interfaces/msg/Parameter`` for a parameter ``node``
+    declares) has a type the parameter cannot take, in the schema's words for a schema parameter;
+    else None. An integer for a double parameter passes (the pre-set callback converts an exact one)."""
+    declared = node.describe_parameter(p.name)
+    given = p.value.type
+    if declared.dynamic_typing or given == declared.type or (
+            given == ParameterType.PARAMETER_INTEGER and declared.type == ParameterType.PARAMETER_DOUBLE):
+        return None
+    value = from_value_msg(p.value)
+    if p.name in Parameters.SPECS:
+        try:
+            spec(p.name).coerce(value)
+        except ParameterError as exc:
+            return str(exc)
+    names = {getattr(ParameterType, n): n.removeprefix("PARAMETER_").lower()
+             for n in dir(ParameterType) if n.startswith("PARAMETER_")}
+    return (f"parameter {shown(p.name)}: got {shown(value)} of type {names.get(given, given)}; "
+            f"allowed: a {names.get(declared.type, declared.type)} value")
 
 
 def as_float_if_exact(parameters: list[Parameter], float_names: Set[str] = frozenset()) -> list[Parameter]:
@@ -212,6 +254,9 @@ def _set_one(node: Any, msgs: list[Any]) -> SetParametersResult:
             return SetParametersResult(successful=False, reason=(
                 f"unknown parameter {shown(p.name)} of {node.get_name()}; allowed: a parameter it declares "
                 f"(ros2 param list {node.get_fully_qualified_name()}, or lce-car param list {node.get_name()})"))
+        reason = type_refusal(node, p)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
     try:
         parameters = [Parameter.from_parameter_msg(p) for p in msgs]  # type: ignore[no-untyped-call]
         result: SetParametersResult = node.set_parameters_atomically(parameters)

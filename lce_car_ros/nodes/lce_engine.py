@@ -14,15 +14,20 @@ from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import Temperature
 
 from lce_car_ros.core.coupling import EngineRole, Schedule
-from lce_car_ros.core.schema import Node
+from lce_car_ros.core.schema import Node, owned_by
 from lce_car_ros.nodes import topics
 from lce_car_ros.nodes._lockstep import TwinNode, float_array, run_node
+from lce_car_ros.nodes._params import static_types
 
 
 class LceEngine(TwinNode):
     ROLE = Node.LCE_ENGINE
     ROLE_CLASS = EngineRole
     INPUT = topics.SCHEDULE
+
+    def declare_controls(self) -> None:
+        """No run controls here; the schema parameters, declared by now, get static types."""
+        static_types(self, (s.name for s in owned_by(self.ROLE)))
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
@@ -55,7 +60,7 @@ class LceEngine(TwinNode):
             wrench = WrenchStamped()
             wrench.header.stamp = stamp
             wrench.header.frame_id = "base_link"
-            wrench.wrench.torque.z = out.total_nm
+            wrench.wrench.torque.y = out.total_nm  # about the axle (+y): θ grows, the car rolls forward
             wrench_pub.publish(wrench)
         head = (float(k), out.t_s)
         for t, values in ((topics.TORQUES, (out.drive_nm, out.damping_nm, out.total_nm)),

@@ -10,15 +10,20 @@ import sys
 from typing import Any
 
 from lce_car_ros.core.coupling import LightRole, WheelStep
-from lce_car_ros.core.schema import Node
+from lce_car_ros.core.schema import Node, owned_by
 from lce_car_ros.nodes import topics
 from lce_car_ros.nodes._lockstep import TwinNode, float_array, run_node
+from lce_car_ros.nodes._params import static_types
 
 
 class LightSource(TwinNode):
     ROLE = Node.LIGHT_SOURCE
     ROLE_CLASS = LightRole
     INPUT = topics.WHEEL_STEP
+
+    def declare_controls(self) -> None:
+        """No run controls here; the schema parameters, declared by now, get static types."""
+        static_types(self, (s.name for s in owned_by(self.ROLE)))
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)

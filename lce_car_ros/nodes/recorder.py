@@ -67,7 +67,7 @@ from lce_car_ros.core.schema import Parameters
 from lce_car_ros.nodes._dds import apply_defaults
 from lce_car_ros.nodes._lockstep import RUN_KEY as RECORD_RUN_KEY
 from lce_car_ros.nodes._lockstep import reset_of_record, run_of_record
-from lce_car_ros.nodes._params import EXCHANGE_KEY, REVISION_KEY, guard_parameter_services
+from lce_car_ros.nodes._params import EXCHANGE_KEY, REVISION_KEY, ChangeRecord, guard_parameter_services
 from lce_car_ros.nodes.executor import make_executor
 from lce_car_ros.nodes.topics import RECORDER_NODE, RUN_TAGGED, SHARED_TOPICS, TOPICS, Topic, snapshot_topic
 from lce_car_ros.scene.live import LiveScene
@@ -97,6 +97,11 @@ PUBLISHER_CHECK_S = 1.0  # wall s between two looks for foreign publishers (Reco
 # is no ROS node at all.
 UNKNOWN_NODE_NAMES = ("_NODE_NAME_UNKNOWN_", "_NODE_NAMESPACE_UNKNOWN_")
 UNNAMED_GRACE_S = 10.0
+# ... and an unnamed endpoint of a participant already seen as a topic's owner is the owner's own: a
+# node stopped (SIGSTOP) past its lease is rediscovered endpoints first, names later, under the same
+# participant (issue 20: sim named the engine's own writers "(no ROS node: endpoint 010f…)"). The
+# endpoint GID's first 12 bytes are its participant's GUID prefix (DDS's GUID = prefix + entity id).
+GUID_PREFIX_BYTES = 12
 DEFAULT_SCENE_EVERY = 4  # exchanges between two /tf and /lce_car/markers records: 0.2 τ at Δ = 0.05 (docs/recording.md)
 
 
@@ -264,6 +269,10 @@ class RecorderNode(Node):
         self._recorded_subs: dict[str, Any] = {}
         self._callbacks: dict[str, Callable[[bytes], None]] = {}
         self._start_records: list[bytes] = []
+        # the schema values in force at the end, for the scene's closing label: the parameters at
+        # start, then every change record of the recorded run in arrival order (a reset record
+        # carries its owner's start values again, a SetEntityState's the placed wheel)
+        self._end_values: dict[str, float | int] = {} if self.scene is None else self.scene.parameters.as_dict()
         self._last_clock_ns: int | None = None  # the time of the last /clock written
         self._start_expected = next((expected_publishers(t) for t in topics if t.name == CHANGES_TOPIC), 0)
         self._adopting = run_id is None and self._start_expected > 0
@@ -288,6 +297,7 @@ class RecorderNode(Node):
         self._untagged = tuple((t.name, self.resolve_topic_name(t.ros_name), publishing_nodes(t))
                                for t in self.topics if not is_run_tagged(t.name) and t.name not in SHARED_TOPICS)
         self._unnamed_since: dict[bytes, float] = {}  # endpoint GID -> monotonic s it was first seen unnamed
+        self._own_participants: set[bytes] = set()  # GUID prefixes of participants seen as the topics' owners
         self._publisher_timer = self.create_timer(PUBLISHER_CHECK_S, self.check_publishers, clock=steady)
         self.closed = False
         self.on_message: Callable[[str, int, bytes], None] | None = None
@@ -386,6 +396,8 @@ class RecorderNode(Node):
                     if topic == CHANGES_TOPIC:
                         self._write_start_records()  # a later record: keep the start ones first
                     self.writer.write(topic, data, log_time)
+                if topic == CHANGES_TOPIC and self.scene is not None:
+                    self._note_values(data)
                 if self.scene is not None and topic in (WHEEL_STEP_TOPIC, TORQUE_LAW_TOPIC):
                     self._write_scene(topic, data)
             except OSError as exc:
@@ -401,20 +413,27 @@ class RecorderNode(Node):
         it (``publishers`` in :data:`~lce_car_ros.bag.writer.FOREIGN_KEY`). Looked at every
         :data:`PUBLISHER_CHECK_S` and at close; a publisher that comes and goes between two looks
         is missed, and one under the owner's own node name (a restarted node's previous life, or
-        an impostor) is not told apart. An endpoint whose node is not known yet is named only
-        once it has stayed so for :data:`UNNAMED_GRACE_S` (then: not a ROS node)."""
+        an impostor) is not told apart. An endpoint whose node is not known yet is the owner's when
+        its participant was seen as the owner's before (a node stopped past its lease, rediscovered);
+        else it is named only once it has stayed unnamed for :data:`UNNAMED_GRACE_S` in a row (then:
+        not a ROS node)."""
         namespace = self.get_namespace()
         now = time.monotonic()
+        unnamed_now: set[bytes] = set()
         for name, resolved, owned_by in self._untagged:
             try:
                 infos = self.get_publishers_info_by_topic(resolved)
             except Exception:  # the context is shutting down: nothing to note
                 return
             for info in infos:
+                gid = bytes(info.endpoint_gid)
                 if info.node_namespace == namespace and info.node_name in owned_by:
+                    self._own_participants.add(gid[:GUID_PREFIX_BYTES])
                     continue
                 if info.node_name in UNKNOWN_NODE_NAMES or info.node_namespace in UNKNOWN_NODE_NAMES:
-                    gid = bytes(info.endpoint_gid)
+                    if gid[:GUID_PREFIX_BYTES] in self._own_participants:
+                        continue  # an owner's participant seen again (a lease ran out: SIGSTOP), names to come
+                    unnamed_now.add(gid)
                     if now - self._unnamed_since.setdefault(gid, now) < UNNAMED_GRACE_S:
                         continue  # discovery has not brought its node's names yet
                     node = f"(no ROS node: endpoint {gid.hex()})"
@@ -425,6 +444,8 @@ class RecorderNode(Node):
                     if node not in seen:
                         seen.add(node)
                         self._foreign_dirty = True
+        for gone in set(self._unnamed_since) - unnamed_now:  # named since, or gone: its grace starts afresh
+            del self._unnamed_since[gone]
 
     @property
     def foreign_record(self) -> dict[str, object] | None:
@@ -449,6 +470,35 @@ class RecorderNode(Node):
         self.writer.custom_data[FOREIGN_KEY] = text  # metadata.yaml, at close
         self._foreign_dirty = False
         self._foreign_written = time.monotonic()
+
+    def _note_values(self, data: bytes) -> None:
+        """Take a change record's values into :attr:`_end_values` (a malformed one is skipped)."""
+        try:
+            record = ChangeRecord.from_msg(deserialize_message(data, ParameterEvent))
+        except Exception:  # it is in the bag as received; the label ignores it
+            return
+        if record is not None:
+            self._end_values.update((name, value) for name, value in record.values if name in Parameters.SPECS)
+
+    def end_parameters(self) -> Parameters | None:
+        """The parameters in force at the end of the recording (None if they are not valid)."""
+        try:
+            return Parameters.from_mapping(self._end_values)
+        except LceCarError:
+            return None
+
+    def _write_closing_scene(self) -> None:
+        """The final label (caller holds the lock): the last scene exchange's markers again with
+        the run's pattern and v̄, as ``lce-car analyze`` finds them (LiveScene.closing_records)."""
+        if self.scene is None:
+            return
+        try:
+            records = list(self.scene.closing_records(self.end_parameters()))
+        except (LceCarError, ValueError, ArithmeticError) as exc:
+            self.get_logger().warning(f"no final scene label: {exc}")  # type: ignore[no-untyped-call]
+            return
+        for record in records:
+            self.writer.write(record.topic, record.data, record.stamp_ns)
 
     def _write_scene(self, topic: str, data: bytes) -> None:
         """The scene records that this wheel step or torque law completes (caller holds the lock)."""
@@ -555,6 +605,8 @@ class RecorderNode(Node):
                 self.closed = True
                 try:
                     self._write_start_records()
+                    if self.failed is None:
+                        self._write_closing_scene()
                     self._write_foreign_record()
                     self.writer.close()
                 except OSError as exc:

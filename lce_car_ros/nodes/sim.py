@@ -49,7 +49,7 @@ from lce_car_ros.core.errors import LceCarError
 from lce_car_ros.core.metrics import Summary, summarize
 from lce_car_ros.core.schema import Node, Parameters, owned_by
 from lce_car_ros.nodes import topics
-from lce_car_ros.nodes._dds import apply_defaults
+from lce_car_ros.nodes._dds import apply_defaults, require_startable
 from lce_car_ros.nodes._lockstep import (
     FOREIGN_STATUS,
     OBSERVERS_ALWAYS,
@@ -116,6 +116,9 @@ class SimConfig:
     # `lce-car sim` keeps SUMMARY_ROWS, so that memory stays flat on runs of any length.
     summary_rows: int = 0
     namespace: str = "/"  # the nodes' namespace; run_twin sets it from --ros-args (-r __ns:=...)
+    # --processes: node processes that died are started again, this many times in all (each logged
+    # on stderr); the node rejoins from the newest snapshot its peers hold. 0: a death ends the run.
+    respawns: int = 3
 
     @property
     def exchanges(self) -> int:
@@ -143,6 +146,7 @@ class TwinResult:
     # resets of the twin (ResetSimulation): the arrays, trajectory and summary are of the segment
     # since the last one; exchanges counts that segment's
     resets: int = 0
+    respawned: list[str] = field(default_factory=list)  # --processes: "<node> rc=<code>" per restart
 
     @property
     def foreign_total(self) -> int:
@@ -396,9 +400,10 @@ class _Monitor:
         self.result.builder = self.builder
         for o in OWNERS:
             held = self.by_owner[o]
-            if held:
-                self.builder.start_values.update(held[0].values)
             after = self.reset_revisions[o][segment - 1] if len(self.reset_revisions[o]) >= segment else len(held)
+            if held:  # the segment's start: its reset record (a SetEntityState's holds another wheel state)
+                start = after - 1 if len(self.reset_revisions[o]) >= segment else 0
+                self.builder.start_values.update(held[start].values)
             for r in held[after:]:
                 if r.revision not in self.reset_revisions[o]:
                     self.builder.changes.setdefault(r.exchange, {}).update(r.values)
@@ -478,11 +483,12 @@ def clock_remap(namespace: str) -> list[str]:
     return [] if namespace in ("", "/") else ["-r", f"/clock:={namespace.rstrip('/')}/clock"]
 
 
-def _spawn(node: Node, config: SimConfig) -> subprocess.Popen[bytes]:
+def _spawn(node: Node, config: SimConfig, paused: bool = True) -> subprocess.Popen[bytes]:
     # The user's ROS arguments first: a later value wins, and a params file (a dump of an
     # earlier run, say) must not give the node that run's id or undo the start pause.
+    # paused=False: a respawn into a running twin (the run is not unpaused again).
     cmd = [sys.executable, "-m", NODE_MODULES[node], "--ros-args", *config.ros_args, *clock_remap(config.namespace)]
-    for p in _overrides(node, config, paused=True):
+    for p in _overrides(node, config, paused=paused):
         cmd += ["-p", f"{p.name}:={_ros_arg(p.value)}"]
     # Own session: a terminal's Ctrl-C reaches only sim, which stops the children in order.
     # PARENT_ENV: the child dies with this process, SIGKILL included (run_node, PR_SET_PDEATHSIG).
@@ -546,7 +552,8 @@ def run_twin(
     ``during(handle, result)`` is called once per executor turn (tests use it to change
     parameters mid-run); ``handle`` is the dict of node objects (composed) or the monitor node.
     """
-    apply_defaults()  # loopback unless the user chose otherwise (docs/twin.md, "DDS hygiene")
+    apply_defaults()  # loopback unless the user chose otherwise (docs/twin.md, its opening section)
+    require_startable()  # a domain id or profile DDS cannot start with: one line, before anything starts
     stop = _Stop()
     old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     context = rclpy.context.Context()
@@ -628,9 +635,7 @@ def run_twin(
                 raise RuntimeError(monitor.lost)
             _check_recorder(recorder)
             if config.processes and any(c.poll() is not None for c in children):
-                raise RuntimeError("a node process exited early: " + ", ".join(
-                    f"{n.value} rc={c.returncode}" for n, c in zip(OWNERS, children, strict=True)
-                    if c.returncode is not None))
+                _respawn(children, config, result, stop)
         result.wall_s = time.monotonic() - started
         if stop.requested:
             _freeze(config, nodes, monitor, executor)
@@ -670,6 +675,26 @@ def run_twin(
 CHILD_EXIT_S = 1.0  # wall s the node processes get to exit after SIGINT before SIGKILL
 
 
+def _respawn(children: list[subprocess.Popen[bytes]], config: SimConfig, result: TwinResult, stop: _Stop) -> None:
+    """Start each node process that died (a signal, or a crash: exit status 1) again (playing: its
+    peers hold the run; exit status 0 or 2, a stop or a refused start value, is not retried), up to
+    ``config.respawns`` restarts in all, one stderr line each; past them (or with 0: --no-respawn)
+    RuntimeError, as before. The node restores the newest snapshot its peers hold and redoes the
+    exchanges since from their history (docs/faults.md), so the run goes on bit for bit."""
+    dead = [(i, n, c.returncode) for i, (n, c) in enumerate(zip(OWNERS, children, strict=True))
+            if c.returncode is not None]
+    refused = any(rc in (0, 2) for _, _, rc in dead)  # it stopped on purpose or refused its input: would again
+    if stop.requested or refused or len(result.respawned) + len(dead) > config.respawns:
+        limit = f" (respawned {len(result.respawned)} of at most {config.respawns})" if config.respawns else ""
+        raise RuntimeError("a node process exited early: " + ", ".join(f"{n.value} rc={rc}" for _, n, rc in dead)
+                           + limit)
+    for i, n, rc in dead:
+        result.respawned.append(f"{n.value} rc={rc}")
+        print(f"lce-car sim: the {n.value} process exited (rc={rc}); starting it again (restart "
+              f"{len(result.respawned)} of at most {config.respawns})", file=sys.stderr, flush=True)
+        children[i] = _spawn(n, config, paused=False)
+
+
 def _reap(children: Sequence[subprocess.Popen[bytes]]) -> None:
     """Wait for the node processes, SIGINTed, at most CHILD_EXIT_S in all, then SIGKILL the rest:
     they are frozen or finished and hold nothing the run still needs (one in ~10 stopped runs on
@@ -690,7 +715,12 @@ LOOK_S = 0.5  # wall s a starting sim looks for a running twin in its namespace 
 # ... and it keeps looking this long into its run: discovery of a running participant took up
 # to 2.5 s here (16 tries on a busy machine: 0.01-0.56 s in twelve, 1.9-2.5 s in four; Fast DDS
 # re-announces a participant every 3 s once its first announcements are missed), and matching
-# the endpoints after that longer still.
+# the endpoints after that longer still. LOOK_S is not lengthened for that (issue 20, item 3; the
+# validator's replay looks 3 s because it has no later look): a miss here is caught while the
+# sim discovers its own nodes and in WATCH_S, before or soon after its first exchange, and a
+# longer look would delay every start. Measured at load 16-18 on 2 cores (2026-12-22): a fresh
+# participant saw a running twin's nodes 0.000-0.025 s after its node existed (15 tries), and 4
+# of 4 second sims were refused before their first status line.
 WATCH_S = 10.0
 
 

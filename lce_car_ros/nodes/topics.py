@@ -101,12 +101,15 @@ CLOCK = _t("/clock", "rosgraph_msgs/msg/Clock", Clock, "vehicle_odometry",
            "a paused Gazebo keeps publishing its clock (a bag holds each time once: the recorder skips a repeat)",
            **LIVE)
 JOINT_STATES = _t("/joint_states", "sensor_msgs/msg/JointState", JointState, "vehicle_odometry",
-                  "joint 'wheel': position θ [rad], velocity ω [rad/s], effort = rope torque M_F at t_k "
-                  "[N·m] from the previous exchange's torque law (empty at k = 0); header.frame_id 'base_link'",
+                  "joints 'wheel' and 'rear_wheel' (the URDF's continuous joints, as robot_state_publisher reads "
+                  "them): position θ [rad], velocity ω [rad/s] for both (they roll together), effort = rope torque "
+                  "M_F at t_k [N·m] from the previous exchange's torque law on 'wheel' and 0 on the unpowered "
+                  "'rear_wheel' (empty at k = 0); header.frame_id 'base_link'",
                   observer=True, **LIVE)
 ODOMETRY = _t("/odom", "nav_msgs/msg/Odometry", Odometry, "vehicle_odometry",
-              "frame 'odom', child 'base_link': pose.position.x = R θ [m], twist.linear.x = v = R ω [m/s], "
-              "orientation identity; all else 0", observer=True, **LIVE)
+              "frame 'odom', child 'base_link': pose.position.x = R (θ − θ(0)) [m] (0 where the car starts, "
+              "REP 105; θ(0) = initial_angle, also after a reset), twist.linear.x = v = R ω [m/s], orientation "
+              "identity; all else 0", observer=True, **LIVE)
 WHEEL_STEP = _t("/lce_car/wheel_step", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "vehicle_odometry",
                 "lockstep carrier, see lce_car_ros.core.coupling.WheelStep: k, t_k [s], rev_L, rev_E, rev_V, "
                 "Δ [s], θ [rad], ω [rad/s], dω/dt [rad/s²], moving (0/1), direction (±1), W_drive, W_damping, "
@@ -132,7 +135,8 @@ TEMPERATURE = _t("/lce_car/rope_temperature", "sensor_msgs/msg/Temperature", Tem
                  "one message per tube per exchange, header.frame_id 'tube_<i>' (i = 0..n-1), "
                  "temperature [°C] at t_k, variance 0", observer=True, **LIVE)
 WRENCH = _t("/lce_car/wrench", "geometry_msgs/msg/WrenchStamped", WrenchStamped, "lce_engine",
-            "frame 'base_link': torque.z = M_F, the ropes' torque on the wheel at t_k [N·m] (eq. 3); all else 0",
+            "frame 'base_link': torque.y = M_F, the ropes' torque on the wheel about its axle (+y, the sense in "
+            "which θ grows and the car rolls forward) at t_k [N·m] (eq. 3); all else 0",
             observer=True, **LIVE)
 TORQUES = _t("/lce_car/torques", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
              "k, t_k [s], driving (gravity) torque [N·m], damping torque [N·m] (the part −β Σ(x_i+L0)² ω), "
@@ -143,9 +147,14 @@ ROPE_LENGTH = _t("/lce_car/rope_length", "std_msgs/msg/Float64MultiArray", Float
                  "k, t_k [s], then L_i (1 − x̄_i) [m] for i = 0..n-1", observer=True, **LIVE)
 ROPE_TENSION = _t("/lce_car/rope_tension", "std_msgs/msg/Float64MultiArray", Float64MultiArray, "lce_engine",
                   "k, t_k [s], then F_i = k_s x_i [N] for i = 0..n-1", observer=True, **LIVE)
-DIAGNOSTICS = _t("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray, "vehicle_odometry",
-                 "one status 'lce_car/twin' every exchange k with k mod diagnostics_every == 0 and at the end: "
-                 "exchange, sim_time_s, revisions, theta_rad, omega_rad_s, moving; sim-derived only (deterministic)",
+DIAGNOSTICS = _t("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", DiagnosticArray,
+                 "vehicle_odometry (two writers); light_source, lce_engine",
+                 "four writers. vehicle_odometry's twin status: one status 'lce_car/twin' every exchange k with k mod "
+                 "diagnostics_every == 0 and at the end: exchange, sim_time_s, revisions, theta_rad, omega_rad_s, "
+                 "moving; sim-derived only (deterministic). Each of the three nodes' watch (stamped wall time, only "
+                 "when something is wrong): 'lce_car/peers' (ERROR, a peer missing; OK when it is back), "
+                 "'lce_car/foreign' (WARN, messages of another run), 'lce_car/rejoin' (ERROR, cannot rejoin); "
+                 "hardware_id names the node",
                  **LIVE)
 PARAMETER_CHANGES = _t("/lce_car/parameter_changes", "rcl_interfaces/msg/ParameterEvent", ParameterEvent,
                        "light_source, lce_engine, vehicle_odometry",
@@ -154,7 +163,9 @@ PARAMETER_CHANGES = _t("/lce_car/parameter_changes", "rcl_interfaces/msg/Paramet
                        "new values (schema names); new_parameters holds 'lce_car.exchange' (int j) and "
                        "'lce_car.revision' (int, per owner, 1 = the start values); a reset record also holds "
                        "'lce_car.reset' (int e, the run's e-th reset), applies from exchange 0 of the new segment "
-                       "with the owner's start values and is stamped with the sim time the old segment reached",
+                       "with the owner's start values (vehicle_odometry's after a SetEntityState: the placed "
+                       "initial_angle and initial_angular_velocity) and is stamped with the sim time the old "
+                       "segment reached",
                        lockstep=True, depth=None)
 
 TOPICS: tuple[Topic, ...] = (
@@ -174,15 +185,21 @@ SHARED_TOPICS = frozenset(("/diagnostics", "/tf"))
 
 # The scene topics (docs/visualization.md) vehicle_odometry publishes live, per `observer_topics`,
 # as serialized CDR from lce_car_ros.scene (the bytes the recorder writes into the bag): /tf as
-# tf2_ros' TransformBroadcaster (reliable, volatile, keep-last 100), /robot_description as
-# robot_state_publisher (reliable, transient-local, keep-last 1), /lce_car/markers as RViz marker
+# tf2_ros' TransformBroadcaster (reliable, volatile, keep-last 100), /tf_static as its
+# StaticTransformBroadcaster (reliable, transient-local, keep-last 1; sent whoever subscribes),
+# /robot_description as robot_state_publisher (reliable, transient-local, keep-last 1), /lce_car/markers as RViz marker
 # publishers do (reliable, volatile), every MARKERS_EVERY-th exchange as in a bag. Not in TOPICS:
 # the recorder builds the scene topics from the lockstep arrays instead of subscribing
 # (nodes/recorder.py). /tf and the markers are built only while someone subscribes.
 TF: Topic | None = None if TFMessage is None else Topic(
     "/tf", "tf2_msgs/msg/TFMessage", TFMessage, "vehicle_odometry", True, 100, False, False,
-    "odom → base_link (x = R θ [m]), base_link → wheel (rotation θ about +y), base_link → rear_wheel, "
-    "wheel → tube_i (fixed), all stamped t_k (REP 105; lce_car_ros.scene.frames)", observer=True)
+    "odom → base_link (x = R (θ − θ(0)) [m]), base_link → wheel (rotation θ about +y), base_link → rear_wheel, "
+    "all stamped t_k (REP 105; lce_car_ros.scene.frames); the fixed wheel → tube_i are on /tf_static", observer=True)
+TF_STATIC: Topic | None = None if TFMessage is None else Topic(
+    "/tf_static", "tf2_msgs/msg/TFMessage", TFMessage, "vehicle_odometry", True, 1, True, False,
+    "wheel → tube_i (the URDF's fixed joints), as robot_state_publisher and tf2_ros' StaticTransformBroadcaster "
+    "send them (reliable, transient-local, keep-last 1): once, at the first wheel step, and again whenever a "
+    "parameter change moves a tube (θ0, R, L0), each time with every tube; stamped t_k of that step", observer=False)
 ROBOT_DESCRIPTION = Topic(
     "/robot_description", "std_msgs/msg/String", String, "vehicle_odometry", True, 1, True, False,
     "the URDF of the car (lce_car_ros.scene.urdf), sizes in metres from the scale parameters; once, at the "
@@ -193,7 +210,7 @@ MARKERS: Topic | None = None if MarkerArray is None else Topic(
     False, "each tube coloured by its temperature, each ball at its displacement, the ropes, the lit zone, a "
     "label (lce_car_ros.scene.markers), sizes in metres, stamped t_k; every MARKERS_EVERY-th exchange",
     observer=True)
-LIVE_SCENE: tuple[Topic, ...] = tuple(t for t in (TF, ROBOT_DESCRIPTION, MARKERS) if t is not None)
+LIVE_SCENE: tuple[Topic, ...] = tuple(t for t in (TF, TF_STATIC, ROBOT_DESCRIPTION, MARKERS) if t is not None)
 
 
 # The monitor batch: vehicle_odometry passes on, every MONITOR_BATCH_EXCHANGES exchanges (and

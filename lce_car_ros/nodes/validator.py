@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -126,6 +127,34 @@ def _wait_for(node: Node, publishers: Sequence[Any], count: int, timeout: float 
     del node
 
 
+# Wall s a replay looks for a running twin before it publishes. Longer than sim's LOOK_S (0.5 s): on a
+# loaded 2-core machine (two busy loops beside the suite) discovery of a running twin took longer than
+# 0.5 s and the replay went ahead; a replay is rare and a few seconds before it cost nothing.
+REPLAY_LOOK_S = 3.0
+
+
+def _refuse_a_running_twin(node: Node) -> None:
+    """:class:`LceCarError` when a twin's nodes are in the graph in this namespace: the replay would
+    put another run's messages on its topics, which its recorder counts as foreign (issue 20: a
+    replay into a running twin gave it 25 foreign messages). Looks for ``REPLAY_LOOK_S``."""
+    from lce_car_ros.nodes.sim import TWIN_NAMES  # noqa: PLC0415 - the twin's names, one place
+
+    until = time.monotonic() + REPLAY_LOOK_S
+    names: list[str] = []
+    while time.monotonic() < until and not names:
+        names = sorted({n for n, ns in node.get_node_names_and_namespaces()
+                        if ns == node.get_namespace() and n in TWIN_NAMES})
+        time.sleep(0.05)
+    if names:
+        namespace = node.get_namespace()
+        where = "/" if namespace == "/" else namespace + "/"
+        domain = os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+        raise LceCarError(f"a twin is running on ROS_DOMAIN_ID={domain} in namespace {namespace} "
+                          f"({', '.join(where + n for n in names)}): a replay would put another run's messages on "
+                          "its topics; nothing replayed; allowed: stop it, or replay with another ROS_DOMAIN_ID or "
+                          "--ros-args -r __ns:=/<name>")
+
+
 def replay_and_publish(bag_path: str, report: ValidationReport, *, rate: float = 0.0,
                        wait_for_subscribers: int = 0, node: Node | None = None) -> int:
     """Replay ``bag_path`` and publish ``report`` (own rclpy context unless ``node`` is given)."""
@@ -137,6 +166,7 @@ def replay_and_publish(bag_path: str, report: ValidationReport, *, rate: float =
         rclpy.init(context=context)
         node = Node("validator", context=context)
     try:
+        _refuse_a_running_twin(node)
         replayer = Replayer(node, bag)
         diag_pub = replayer.publishers.get(DIAGNOSTICS.name) or node.create_publisher(
             DiagnosticArray, DIAGNOSTICS.name, DIAGNOSTICS.qos())

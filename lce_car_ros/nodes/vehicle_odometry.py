@@ -1,8 +1,8 @@
 """``vehicle_odometry``: integrates the wheel through each exchange's torque law; owns sim time.
 
 Input: /lce_car/torque_law. Outputs: /lce_car/wheel_step (lockstep), /clock, /joint_states,
-/odom, /diagnostics, and the scene's /tf, /robot_description and /lce_car/markers (``topics.LIVE_SCENE``, serialized
-by lce_car_ros.scene). Owns the wheel's parameters and the run controls:
+/odom, /diagnostics, and the scene's /tf, /tf_static, /robot_description and /lce_car/markers
+(``topics.LIVE_SCENE``, serialized by lce_car_ros.scene). Owns the wheel's parameters and the run controls:
 
 * ``exchange_dt`` (τ, read-only): the communication step Δ;
 * ``substep`` (τ, read-only): the RK4 substep target inside a law piece;
@@ -50,14 +50,15 @@ from lce_car_ros.core.coupling import (
     WheelStep,
     compile_kernels,
 )
-from lce_car_ros.core.errors import LceCarError
-from lce_car_ros.core.schema import Node, Parameters
+from lce_car_ros.core.errors import LceCarError, ParameterError
+from lce_car_ros.core.schema import Node, Parameters, owned_by, spec
 from lce_car_ros.nodes import diagnostics, topics
 from lce_car_ros.nodes._lockstep import TwinNode, float_array, run_node
-from lce_car_ros.nodes._params import ros_parameter
-from lce_car_ros.nodes.sim_control import SimControlHost, TwinState
+from lce_car_ros.nodes._params import ros_parameter, static_types
+from lce_car_ros.nodes.sim_control import EntitySnapshot, SimControlHost, TwinState
 from lce_car_ros.scene.cdr import tf_message
-from lce_car_ros.scene.frames import transforms
+from lce_car_ros.scene.frames import REAR_WHEEL, WHEEL, moving_transforms, static_transforms
+from lce_car_ros.scene.geometry import CarGeometry
 from lce_car_ros.scene.live import LiveScene
 from lce_car_ros.scene.messages import description_cdr
 from lce_car_ros.scene.state import CarState
@@ -76,7 +77,8 @@ STALL_S = 10.0  # wall s without an exchange after which a step or reset request
 
 @dataclass
 class _Request:
-    """A sim_control request for the node's own thread: ``kind`` paused/step/reset, ``value``."""
+    """A sim_control request for the node's own thread: ``kind`` paused/step/reset/place, ``value``
+    (place: ``at``, the wheel's x [m] along the current odom and speed v [m/s])."""
 
     kind: str
     value: int | bool = 0
@@ -85,6 +87,8 @@ class _Request:
     goal: int = 0  # step: the count of released wheel steps that completes it
     goal_k: int = -1  # step: k of the wheel step that reached it (its torque law completes the exchange)
     phase: str = "queued"  # reset: queued, waiting (for the peers' reset records), started
+    at: tuple[float, float] = (0.0, 0.0)  # place: (x [m], v [m/s])
+    start: dict[str, float | int] | None = None  # place: the initial wheel state of its reset record
 
 
 class TwinControl:
@@ -112,6 +116,10 @@ class TwinControl:
     def reset(self) -> None:
         self._run(_Request("reset"))
 
+    def place(self, x_m: float, v_m_s: float) -> None:
+        """SetEntityState (sim_control.EntitySource): a reset whose wheel starts at x, v."""
+        self._run(_Request("place", at=(x_m, v_m_s)))
+
     def _run(self, request: _Request) -> None:
         node = self.odometry
         node.post(request)
@@ -130,6 +138,19 @@ class TwinControl:
 
     def wake(self) -> None:
         self._wake.publish(Empty())
+
+    def entity(self) -> EntitySnapshot | None:
+        """The car at the last wheel step published (sim_control.EntitySource); read, not queued:
+        :attr:`VehicleOdometry.published_step` is replaced whole by the node's thread."""
+        published = self.odometry.published_step
+        if published is None:
+            return None
+        stamp_s, theta, omega, alpha, params = published
+        g = CarGeometry.of(params)
+        radius_m = g.wheel_radius_m
+        reach = math.hypot(g.link_length_m + g.wheel_radius_m, g.axle_height_m + g.reach_m)
+        return EntitySnapshot(stamp_s, radius_m * (theta - params.initial_angle), radius_m * omega, radius_m * alpha,
+                              reach, theta, omega)
 
 
 def _float_descriptor(description: str, low: float, high: float, *, read_only: bool) -> ParameterDescriptor:
@@ -161,9 +182,14 @@ class VehicleOdometry(TwinNode):
             description="publish /diagnostics every this many exchanges; 0 = once per τ",
             type=ParameterType.PARAMETER_INTEGER,
             integer_range=[IntegerRange(from_value=0, to_value=1_000_000, step=1)]))
+        static_types(self, (s.name for s in owned_by(self.ROLE)))  # the schema's, declared by now
 
     def validate_controls(self, changes: list[Parameter]) -> str | None:
         for p in changes:
+            if p.name == "use_sim_time" and p.value is not True:
+                # this node makes sim time (/clock): its own clock is sim time, as sim sets it at start
+                return (f"parameter 'use_sim_time': got {p.value!r}; allowed: true (vehicle_odometry publishes "
+                        "/clock, the twin's sim time)")
             if p.name == "rtf" and not (isinstance(p.value, float) and math.isfinite(p.value) and p.value >= 0):
                 return f"parameter 'rtf': got {p.value!r}; allowed: a finite number >= 0"
         return None
@@ -210,6 +236,8 @@ class VehicleOdometry(TwinNode):
             qos.update({t.name: t for t in topics.LIVE_SCENE})
         self.pubs = {name: self.topic_publisher(t) for name, t in qos.items()}
         self._described = False
+        self._static_sent: tuple[Any, ...] = ()  # the fixed transforms last sent on /tf_static
+        self._static_for: Parameters | None = None  # the parameters they were last computed for
         self._marker_scene: LiveScene | None = None  # while /lce_car/markers has subscribers
         batch = topics.MONITOR_BATCH
         self.batch_pub = self.create_publisher(batch.message_class, batch.ros_name, batch.qos())
@@ -221,6 +249,8 @@ class VehicleOdometry(TwinNode):
         self._look_since: float | None = None
         self.published_k = -1  # k of the last wheel step published in this segment
         self.published_t = 0.0  # its sim time [s]
+        # (t [s], θ, ω, dω/dt, parameters) of the last wheel step published, for GetEntityState
+        self.published_step: tuple[float, float, float, float, Parameters] | None = None
         self.released = 0  # wheel steps published, all segments
         self.awaiting_reset = 0  # the reset whose peer records the next start waits for
         self._requests: deque[_Request] = deque()
@@ -294,12 +324,39 @@ class VehicleOdometry(TwinNode):
                 self._step_request = request
                 self.credits += int(request.value)
                 self._pump()
+            elif request.kind == "place":
+                request.error, request.start = self._placement(*request.at)
+                if request.error is not None:
+                    request.done.set()
+                else:  # a reset whose start is the placed wheel (also before anything has run)
+                    self._reset_request = request
+                    self.hold = True
             elif not self.started and self.published_k < 0 and self.segment == 0:
                 request.done.set()  # nothing has run yet: the twin is at its start
             else:
                 self._reset_request = request
                 self.hold = True
         self._check_requests()
+
+    def _placement(self, x_m: float, v_m_s: float) -> tuple[str | None, dict[str, float | int] | None]:
+        """(None, the initial_angle and initial_angular_velocity of a car placed at x [m] along the
+        current odom with speed v [m/s]), or (the reason, None). x is R (θ − θ(0)) with the R and θ(0)
+        of the last wheel step published (the segment's start before one); ω = v / R with the start's
+        R, the R of the segment the placement starts (sim_control's module docstring)."""
+        start = Parameters.from_mapping(self.start_values_known())
+        here = self.published_step[4] if self.published_step is not None else start
+        theta = here.initial_angle + x_m / (here.wheel_radius * here.length_scale)
+        angle = spec("initial_angle")
+        if math.isfinite(theta) and theta not in angle.allowed:
+            theta %= 2.0 * math.pi  # the model is 2π-periodic in θ; odom starts over at the placed car anyway
+        omega = v_m_s / (start.wheel_radius * start.length_scale) * start.time_scale
+        try:
+            values = {"initial_angle": angle.coerce(theta),
+                      "initial_angular_velocity": spec("initial_angular_velocity").coerce(omega)}
+        except ParameterError as exc:
+            return (f"SetEntityState: pose.position.x {x_m!r} m, twist.linear.x {v_m_s!r} m/s give an initial state "
+                    f"outside the schema's: {exc}"), None
+        return None, values
 
     def _settled(self) -> bool:
         """The torque law of every wheel step published in this segment is in: nothing in flight."""
@@ -327,7 +384,7 @@ class VehicleOdometry(TwinNode):
         elif reset.phase == "queued" and self._settled():
             reset.phase = "waiting"
             self.awaiting_reset = self.segment + 1
-            self.start_segment(self.awaiting_reset, self.published_t)
+            self.start_segment(self.awaiting_reset, self.published_t, reset.start)
         elif reset.phase == "started" and self.started and self.last_done >= 0:
             self._reset_request = None  # exchange 0 of the new segment is done
             reset.done.set()
@@ -339,6 +396,7 @@ class VehicleOdometry(TwinNode):
         self.outbox.clear()
         self.credits = 0
         self.published_k = -1
+        self.published_step = None
         self.batch, self.batch_items = [], 0  # the monitor starts over with the segment
         self._rebase_pacing()
 
@@ -513,6 +571,7 @@ class VehicleOdometry(TwinNode):
         # The lockstep carrier first: light_source can start on it while this node goes on.
         self.pubs[topics.WHEEL_STEP.name].publish(float_array(d, self.run_id))
         self.published_k, self.published_t = k, d[1]
+        self.published_step = (d[1], d[6], d[7], d[8], params)
         self.released += 1
         if self._step_request is not None and self.released == self._step_request.goal:
             self._step_request.goal_k = k
@@ -524,10 +583,10 @@ class VehicleOdometry(TwinNode):
             joint = JointState()
             joint.header.stamp = stamp
             joint.header.frame_id = "base_link"
-            joint.name = ["wheel"]
-            joint.position = [d[6]]
-            joint.velocity = [d[7]]
-            joint.effort = [] if math.isnan(d[14]) else [d[14]]
+            joint.name = [WHEEL, REAR_WHEEL]  # every movable joint of the URDF; they roll together
+            joint.position = [d[6], d[6]]
+            joint.velocity = [d[7], d[7]]
+            joint.effort = [] if math.isnan(d[14]) else [d[14], 0.0]  # the rear wheel is not driven
             joint_pub.publish(joint)
         if self.observed(odom_pub := self.pubs[topics.ODOMETRY.name]):
             odom = Odometry()
@@ -535,7 +594,7 @@ class VehicleOdometry(TwinNode):
             odom.header.frame_id = "odom"
             odom.child_frame_id = "base_link"
             radius_m = params.wheel_radius * params.length_scale
-            odom.pose.pose.position.x = radius_m * d[6]
+            odom.pose.pose.position.x = radius_m * (d[6] - params.initial_angle)  # 0 at the start (REP 105)
             odom.pose.pose.orientation.w = 1.0
             odom.twist.twist.linear.x = radius_m * d[7]
             odom_pub.publish(odom)
@@ -551,12 +610,21 @@ class VehicleOdometry(TwinNode):
             self.finished = True
 
     def _publish_scene(self, d: tuple[float, ...], params: Parameters) -> None:
-        """/robot_description (once, when first observed) and /tf of the wheel state ``d``, as the CDR
-        bytes lce_car_ros.scene gives the recorder (the rope temperatures do not enter /tf)."""
+        """/robot_description (once, when first observed), /tf_static (the fixed joints: once, and
+        again when they move) and /tf (the moving joints) of the wheel state ``d``, as the CDR bytes
+        lce_car_ros.scene gives the recorder (the rope temperatures do not enter /tf)."""
         description = self.pubs[topics.ROBOT_DESCRIPTION.name]
         if not self._described and self.observed(description):
             description.publish(description_cdr(robot_description(params)))
             self._described = True
+        static_pub = self.pubs.get("/tf_static")
+        if static_pub is not None and params is not self._static_for:
+            self._static_for = params
+            fixed = static_transforms(params)
+            if fixed != self._static_sent:  # once, and again when a change moves a tube
+                stamp = self.stamp_of(d[1])
+                static_pub.publish(tf_message(fixed, stamp.sec * 1_000_000_000 + stamp.nanosec))
+                self._static_sent = fixed
         tf_pub = self.pubs.get("/tf")
         # Only while someone subscribes, also with observer_topics "always" (which a recording sim
         # sets): /tf is volatile, and the recorder writes its own /tf from the lockstep arrays, so
@@ -565,7 +633,7 @@ class VehicleOdometry(TwinNode):
             tau = params.time_scale
             state = CarState(d[1] / tau, d[6], d[7] * tau, (0.0,) * params.tube_count, params)
             stamp = self.stamp_of(d[1])
-            tf_pub.publish(tf_message(transforms(state), stamp.sec * 1_000_000_000 + stamp.nanosec))
+            tf_pub.publish(tf_message(moving_transforms(state), stamp.sec * 1_000_000_000 + stamp.nanosec))
         markers_pub = self.pubs.get("/lce_car/markers")
         if markers_pub is None or int(markers_pub.get_subscription_count()) == 0:
             self._marker_scene = None

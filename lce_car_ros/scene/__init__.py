@@ -10,7 +10,9 @@
   std_msgs/String and visualization_msgs/MarkerArray (:mod:`~lce_car_ros.scene.cdr` packs the
   per-exchange ones directly), and :func:`scene_records` for recorders;
 * :mod:`~lce_car_ros.scene.render`: the side view drawn with matplotlib, and the animation;
-* :mod:`~lce_car_ros.scene.render3d`: a 3D still from the URDF, /tf and the markers.
+* :mod:`~lce_car_ros.scene.render3d`: a depth-tested 3D still from the URDF, /tf, the markers and
+  the layout's 3D panel, drawn by the z-buffer of :mod:`~lce_car_ros.scene.raster`;
+* :mod:`~lce_car_ros.scene.outcome`: the label's pattern and v̄, as ``lce-car analyze`` finds them.
 
 See docs/visualization.md.
 """

@@ -39,6 +39,10 @@ class Rgba:
     def rgba(self) -> tuple[float, float, float, float]:
         return (self.r, self.g, self.b, self.a)
 
+    def with_alpha(self, alpha: float) -> Rgba:
+        """The same colour with opacity ``alpha``."""
+        return Rgba(self.r, self.g, self.b, alpha)
+
     def hex(self) -> str:
         """``#rrggbbaa``."""
         return "#" + "".join(f"{round(255 * c):02x}" for c in self.rgba())

@@ -2,8 +2,8 @@
 
 Frames (REP 103: x forward, y left, z up; metres):
 
-* ``odom`` (fixed; x along the road) → ``base_link``: translation (R θ L_i, 0, 0), no rotation,
-  the same pose /odom reports;
+* ``odom`` (fixed; x along the road, its origin where the car starts, REP 105) → ``base_link``:
+  translation (R (θ − θ(0)) L_i, 0, 0), no rotation, the same pose /odom reports;
 * ``base_link`` → ``wheel`` (the front wheel, the engine): translation (0, 0, R L_i) to the axle,
   rotation θ about +y (clockwise positive as the paper counts it, seen by a viewer on the
   car's right looking along +y: rolling forward);
@@ -13,6 +13,10 @@ Frames (REP 103: x forward, y left, z up; metres):
 
 So tube i points at θ0/2 − θ − φ_i from +x (counterclockwise as that viewer sees it), and it is
 in the lit wedge [−θ0/2, θ0/2] exactly when 0 ≤ mod(θ + φ_i, 2π) ≤ θ0, the paper's rule.
+
+As robot_state_publisher publishes a URDF's joints, the live twin sends the fixed ones
+(:func:`static_transforms`, wheel → tube_i) once on /tf_static (transient local) and the moving
+ones (:func:`moving_transforms`) on /tf every exchange; :func:`transforms` gives both.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from lce_car_ros.core.schema import Parameters
 from lce_car_ros.scene.geometry import CarGeometry
 from lce_car_ros.scene.state import CarState
 
@@ -86,8 +91,9 @@ def tube_transforms(geometry: CarGeometry) -> tuple[Transform, ...]:
     )
 
 
-def transforms(state: CarState) -> tuple[Transform, ...]:
-    """Every transform of ``state``: odom → base_link, base_link → wheel, rear_wheel, wheel → tube_i."""
+def moving_transforms(state: CarState) -> tuple[Transform, ...]:
+    """The transforms that move (/tf): odom → base_link, base_link → wheel and rear_wheel (the
+    URDF's continuous joints)."""
     g = CarGeometry.of(state.parameters)
     x = state.distance * g.length_unit_m
     spin = Quaternion.about_y(state.theta)
@@ -95,8 +101,17 @@ def transforms(state: CarState) -> tuple[Transform, ...]:
         Transform(ODOM, BASE_LINK, (x, 0.0, 0.0), Quaternion()),
         Transform(BASE_LINK, WHEEL, (0.0, 0.0, g.axle_height_m), spin),
         Transform(BASE_LINK, REAR_WHEEL, (-g.link_length_m, 0.0, g.axle_height_m), spin),
-        *tube_transforms(g),
     )
+
+
+def static_transforms(parameters: Parameters) -> tuple[Transform, ...]:
+    """The fixed transforms (/tf_static): wheel → tube_i, the URDF's fixed joints."""
+    return tube_transforms(CarGeometry.of(parameters))
+
+
+def transforms(state: CarState) -> tuple[Transform, ...]:
+    """Every transform of ``state``: odom → base_link, base_link → wheel, rear_wheel, wheel → tube_i."""
+    return (*moving_transforms(state), *static_transforms(state.parameters))
 
 
 def frame_matrices(tfs: tuple[Transform, ...], root: str = ODOM) -> dict[str, npt.NDArray[np.float64]]:

@@ -1,6 +1,7 @@
 """The scene as ROS messages, serialized to CDR without ROS (rosbags' Jazzy type store).
 
-* :func:`tf_cdr`: ``tf2_msgs/msg/TFMessage`` of a state's transforms (/tf), packed directly
+* :func:`tf_cdr`: ``tf2_msgs/msg/TFMessage`` of a state's transforms (/tf: the moving joints;
+  /tf_static: the fixed ones, once, transient-local, as robot_state_publisher), packed directly
   (:mod:`lce_car_ros.scene.cdr`; the same bytes as rosbags' serializer of :func:`tf_object`);
 * :func:`description_cdr`: ``std_msgs/msg/String`` holding the URDF (/robot_description,
   transient-local as robot_state_publisher publishes it);
@@ -25,13 +26,14 @@ import numpy as np
 
 from lce_car_ros.bag.qos import Qos
 from lce_car_ros.core.errors import LceCarError
-from lce_car_ros.scene import cdr
-from lce_car_ros.scene.frames import Transform, transforms
+from lce_car_ros.scene import cdr, outcome
+from lce_car_ros.scene.frames import Transform, moving_transforms, static_transforms
 from lce_car_ros.scene.markers import MarkerSpec, markers
 from lce_car_ros.scene.state import CarState, RunLabel, recorded_states
 from lce_car_ros.scene.urdf import robot_description
 
 TF = "/tf"
+TF_STATIC = "/tf_static"
 ROBOT_DESCRIPTION = "/robot_description"
 MARKERS = "/lce_car/markers"
 TF_TYPE = "tf2_msgs/msg/TFMessage"
@@ -50,6 +52,7 @@ class SceneTopic:
 
 SCENE_TOPICS: tuple[SceneTopic, ...] = (
     SceneTopic(TF, TF_TYPE, Qos(depth=100)),  # as tf2_ros' TransformBroadcaster
+    SceneTopic(TF_STATIC, TF_TYPE, Qos(depth=1, durability="transient_local")),  # StaticTransformBroadcaster
     SceneTopic(ROBOT_DESCRIPTION, STRING_TYPE, Qos(depth=1, durability="transient_local")),  # robot_state_publisher
     SceneTopic(MARKERS, MARKER_ARRAY_TYPE, Qos(depth=100)),
 )
@@ -151,16 +154,13 @@ def markers_cdr(specs: Iterable[MarkerSpec], stamp_ns: int) -> bytes:
     return cdr.marker_array(specs, stamp_ns)
 
 
-def _label_of(run: object) -> RunLabel:
-    summary = run.summary()  # type: ignore[attr-defined]
-    return RunLabel(summary.pattern.value, float(summary.mean_speed))
-
-
 def scene_records(source: object, every: int = 1, label: RunLabel | None = None) -> Iterator[SceneRecord]:
     """The scene messages of ``source``: a RecordedRun (from ``load_run``) or a sequence of
-    :class:`CarState`. First /robot_description (once, stamped like the first state), then for
-    every ``every``-th state its /tf and /lce_car/markers. A recorded run's label carries the
-    run's pattern and v̄ (its summary) unless ``label`` is given."""
+    :class:`CarState`. First /robot_description and /tf_static (the fixed joints of the first
+    state's parameters; once, stamped like the first state), then for every ``every``-th state its
+    /tf (the moving joints) and /lce_car/markers. A recorded run's label carries the
+    run's pattern and v̄ as ``lce-car analyze`` finds them (:func:`~lce_car_ros.scene.outcome.run_label`)
+    unless ``label`` is given."""
     if every < 1:
         raise LceCarError(f"scene_records: every = {every}; allowed: an integer >= 1")
     if isinstance(source, Sequence):
@@ -168,7 +168,7 @@ def scene_records(source: object, every: int = 1, label: RunLabel | None = None)
         run_label = label or RunLabel()
     else:
         states = recorded_states(source)
-        run_label = label or _label_of(source)
+        run_label = label or outcome.run_label(source)
     described = False
     for j, state in enumerate(states):
         if not isinstance(state, CarState):
@@ -177,10 +177,11 @@ def scene_records(source: object, every: int = 1, label: RunLabel | None = None)
         if not described:
             urdf = robot_description(state.parameters)
             yield SceneRecord(ROBOT_DESCRIPTION, STRING_TYPE, stamp, description_cdr(urdf))
+            yield SceneRecord(TF_STATIC, TF_TYPE, stamp, tf_cdr(static_transforms(state.parameters), stamp))
             described = True
         if j % every:
             continue
-        yield SceneRecord(TF, TF_TYPE, stamp, tf_cdr(transforms(state), stamp))
+        yield SceneRecord(TF, TF_TYPE, stamp, tf_cdr(moving_transforms(state), stamp))
         yield SceneRecord(MARKERS, MARKER_ARRAY_TYPE, stamp, markers_cdr(markers(state, run_label), stamp))
 
 

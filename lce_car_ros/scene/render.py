@@ -1,15 +1,24 @@
 """The side view of the car (matplotlib, Agg) and its animation from a recorded run.
 
 The view looks along +y from the car's right side (x forward to the right, z up) and follows
-base_link: the car stays put, the road's tick marks (one per L_i) move past. Positions come
-from the /tf transforms (:mod:`lce_car_ros.scene.frames`) projected onto x–z, and the tube
-colours from :mod:`lce_car_ros.scene.colours`, so the picture shows what /tf and the markers
-say. Fixed colours the pixel tests look for: the axle hub #ff00ff, and the wheel's spoke dot
-#00c800 on the rim at the wheel frame's +x (it turns by θ, clockwise positive).
+base_link: the car stays put, the road's tick marks move past. Positions come from the /tf
+transforms (:mod:`lce_car_ros.scene.frames`) projected onto x–z, and the tube colours from
+:mod:`lce_car_ros.scene.colours`, so the picture shows what /tf and the markers say. Fixed
+colours the pixel tests look for: the axle hub #ff00ff, and the wheel's spoke dot #00c800 on
+the rim at the wheel frame's +x (it turns by θ, clockwise positive); the legend names both.
+
+The road never aliases: ticks that move by nearly a whole spacing between frames seem to
+stand still or creep backwards (the wagon-wheel effect; at 10 fps and 1 τ a frame the car moves
+2.2 L_i, and ticks one L_i apart seemed to move a tenth of that). :func:`tick_spacing` chooses the
+spacing for an animation from the largest distance the car moves between two of its frames, so
+that it is at least :data:`SPACING_PER_STEP` times that: the nearest tick of the next frame is
+then the same tick, and the eye reads the true motion. Each tick carries its distance along the
+road (metres of odom x), which reads true at any speed.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from collections.abc import Callable, Sequence
@@ -32,8 +41,33 @@ HUB_RGB = (255, 0, 255)
 SPOKE_RGB = (0, 200, 0)
 SPOKE_LINE_RGB = (0, 110, 0)
 WIDTH_PX, HEIGHT_PX, DPI = 640, 400, 100
+TICK_RGB = (70, 70, 70)
+# the legend's dots: the same colours to the eye, 8 levels off, so that a pixel search for the
+# scene's hub and spoke dots (tolerance 3) finds the scene's own only
+LEGEND_HUB_RGB = (247, 0, 247)
+LEGEND_SPOKE_RGB = (0, 192, 0)
 FORMATS = (".gif", ".mp4")
+MAX_TICK_LABELS = 5
+SPACING_PER_STEP = 2.5  # tick spacing / the largest step between frames: the nearest tick is the same tick
+NICE_SPACINGS = (1, 2, 5)  # × 10^k L_i
 Picture = npt.NDArray[np.uint8]
+
+
+def tick_spacing(distances_li: Sequence[float] | npt.NDArray[np.float64]) -> float:
+    """The road's tick spacing [L_i] for frames whose car positions are ``distances_li`` [L_i]:
+    the smallest of 1, 2, 5, 10, 20, 50, ... L_i that is at least :data:`SPACING_PER_STEP` times
+    the largest move between two successive frames (1 L_i for a car that hardly moves)."""
+    x = np.asarray(distances_li, dtype=float)
+    step = float(np.max(np.abs(np.diff(x)))) if len(x) > 1 else 0.0
+    if not math.isfinite(step):
+        raise LceCarError("animation: a car position is not finite; allowed: finite θ in every frame")
+    need = SPACING_PER_STEP * step
+    decade = 1.0
+    while True:
+        for nice in NICE_SPACINGS:
+            if nice * decade >= need:
+                return nice * decade
+        decade *= 10.0
 
 
 def _pyplot() -> Any:
@@ -50,11 +84,15 @@ def _rgb(c: tuple[int, int, int]) -> tuple[float, float, float]:
 
 
 def _legend_image(width_px: int, height_px: int) -> Picture:
-    """The temperature scale with its labels, as an RGB image (rows top down)."""
+    """The temperature scale with its labels and what the two marked dots are, as an RGB image (rows top down)."""
     plt = _pyplot()
     fig = plt.figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI)
     fig.patch.set_facecolor("white")
-    bar = fig.add_axes((0.05, 0.05, 0.2, 0.83))
+    for y, rgb, words in ((0.2, LEGEND_HUB_RGB, "front axle\n(the engine)"),
+                          (0.06, LEGEND_SPOKE_RGB, "rim mark:\nturns with θ")):
+        fig.patches.append(_dot(fig, (0.1, y + 0.025), rgb))
+        fig.text(0.2, y + 0.025, words, fontsize=6.5, va="center", ha="left")
+    bar = fig.add_axes((0.05, 0.36, 0.2, 0.55))
     ramp = np.linspace(0.0, 1.0, 128)
     bar.imshow(np.array([temperature_colour(f, 1.0).rgb() for f in ramp])[:, None, :], origin="lower",
                aspect="auto", extent=(0, 1, 0, 1), interpolation="nearest")
@@ -68,6 +106,15 @@ def _legend_image(width_px: int, height_px: int) -> Picture:
     return image
 
 
+def _dot(fig: Any, centre: tuple[float, float], rgb: tuple[int, int, int]) -> Any:
+    from matplotlib.patches import Ellipse  # noqa: PLC0415
+
+    width_px, height_px = fig.get_size_inches() * fig.dpi
+    d = 9.0  # px
+    return Ellipse(centre, d / width_px, d / height_px, transform=fig.transFigure, facecolor=_rgb(rgb),
+                   edgecolor="none")
+
+
 @dataclass(frozen=True)
 class TubePose:
     """Tube i in the side view (base_link x–z, metres): its frame's origin and its +x."""
@@ -79,7 +126,12 @@ class TubePose:
 class SideView:
     """A reusable figure that draws one :class:`CarState` at a time (artists are updated, not rebuilt)."""
 
-    def __init__(self, first: CarState, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX) -> None:
+    def __init__(self, first: CarState, width_px: int = WIDTH_PX, height_px: int = HEIGHT_PX,
+                 spacing_li: float = 1.0) -> None:
+        """``spacing_li``: the road's tick spacing [L_i] (:func:`tick_spacing` for an animation)."""
+        if not (math.isfinite(spacing_li) and spacing_li > 0):
+            raise LceCarError(f"side view: tick spacing {spacing_li!r} L_i; allowed: a finite number > 0")
+        self.spacing_li = float(spacing_li)
         plt = _pyplot()
         from matplotlib.patches import Circle, Polygon, Wedge  # noqa: PLC0415
 
@@ -94,7 +146,11 @@ class SideView:
         left = -g.link_length_m - g.wheel_radius_m - 0.5 * g.length_unit_m
         ax.set_xlim(left, reach)
         ax.set_ylim(min(-0.6 * g.length_unit_m, g.axle_height_m - reach), g.axle_height_m + reach)
-        self._road_ticks = ax.plot([], [], color="0.35", lw=1.0)[0]
+        self._road_ticks = ax.plot([], [], color=_rgb(TICK_RGB), lw=2.0, solid_capstyle="butt", zorder=2)[0]
+        in_view = math.ceil((reach - left) / (self.spacing_li * g.length_unit_m)) + 1
+        self._label_every = max(1, math.ceil(in_view / MAX_TICK_LABELS))  # text costs ~2 ms a label a frame
+        self._tick_labels = [ax.text(0.0, 0.0, "", fontsize=7, ha="center", va="top", color="0.25", zorder=2,
+                                     clip_on=True) for _ in range(math.ceil(in_view / self._label_every) + 1)]
         ax.axhline(0.0, color="0.35", lw=1.5, zorder=1)
         self._zone = Wedge((0.0, g.axle_height_m), reach - 0.15 * g.length_unit_m, 0.0, 0.0,
                            facecolor=ZONE_COLOUR.rgb(), alpha=ZONE_COLOUR.a, edgecolor="none", zorder=4.5)
@@ -142,11 +198,19 @@ class SideView:
         unit = g.length_unit_m
         ax = self.axes
         left, right = ax.get_xlim()
-        shift = (state.distance * unit) % unit
-        xs = np.arange(math.floor(left / unit) - 1, math.ceil(right / unit) + 2) * unit - shift
-        ticks_x = np.repeat(xs, 3)
-        ticks_z = np.tile([0.0, -0.35 * unit, np.nan], len(xs))
-        self._road_ticks.set_data(ticks_x, ticks_z)
+        spacing = self.spacing_li * unit
+        car = state.distance * unit  # odom x of base_link [m]
+        first, last = math.floor((car + left) / spacing), math.ceil((car + right) / spacing)
+        xs = np.arange(first, last + 1) * spacing - car  # the ticks in view, fixed in odom
+        self._road_ticks.set_data(np.repeat(xs, 3), np.tile([0.0, -0.35 * unit, np.nan], len(xs)))
+        labelled = [j for j in range(first, last + 1) if j % self._label_every == 0
+                    and left <= j * spacing - car <= right]  # fixed to the road: a label moves with its tick
+        for text, j in itertools.zip_longest(self._tick_labels, labelled[: len(self._tick_labels)]):
+            if j is None:
+                text.set_text("")
+            else:
+                text.set_position((j * spacing - car, -0.42 * unit))
+                text.set_text(f"{j * spacing:.2f} m")
         for disc, x in zip(self._wheels, (0.0, -g.link_length_m), strict=True):  # R may change during a run
             disc.set_center((x, g.axle_height_m))
             disc.set_radius(g.wheel_radius_m)
@@ -321,7 +385,7 @@ def write_animation(states: Sequence[CarState], target: Path, fps: int, fmt: str
     if fmt not in FORMATS:
         raise LceCarError(f"animation format {fmt[:16]!r}; allowed: one of {', '.join(FORMATS)}")
     suffix = fmt
-    view = SideView(states[0])
+    view = SideView(states[0], spacing_li=tick_spacing([st.distance for st in states]))
     try:
         def update(j: int) -> list[Any]:
             view.draw(states[j], run)

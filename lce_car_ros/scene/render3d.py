@@ -1,14 +1,24 @@
-"""A still of the 3D scene as a ROS viewer would build it, drawn with matplotlib's mplot3d.
+"""A still of the 3D scene as Foxglove's 3D panel would draw it: depth-tested, from the layout's camera.
 
 It reads what the scene topics carry, not the drawing code of :mod:`lce_car_ros.scene.render`:
-the URDF text (each link's visuals: cylinders and boxes with their origins and materials),
-the /tf transforms (each link placed at its frame's pose in ``odom``) and the markers
-(cylinders, spheres, line strips, triangle lists, text, each in its own frame). Foxglove
-itself is not available here; this is the project's own stand-in for a screenshot.
+the URDF text (each link's visuals: cylinders, boxes, spheres with their origins and
+materials), the /tf transforms (each link placed at its frame's pose in ``odom``) and the
+markers (cylinders, spheres, cubes, line strips and lists, triangle lists, text, each in its own
+frame); and the layout's 3D panel (``config/foxglove/lce_car.json``): its camera
+(``cameraState``, following ``followTf`` by position), its background colour and its grid
+layers. It draws them with the z-buffer of :mod:`lce_car_ros.scene.raster`, so what an opaque
+surface hides stays hidden, and translucent surfaces blend as three.js blends them. Foxglove
+itself is not available here; this is the project's own stand-in for a screenshot (what it
+does not do as Foxglove does: no antialiasing, no shadows, flat shading, text drawn last over
+everything).
+
+:func:`picture_of_bag` renders a recorded bag at a sim time: ``python -c "from
+lce_car_ros.scene.render3d import picture_of_bag as p; p('runs/base', 100.0, 'scene.png')"``.
 """
 
 from __future__ import annotations
 
+import json
 import math
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -17,11 +27,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from lce_car_ros.scene.frames import Transform, frame_matrices
+from lce_car_ros.core.errors import LceCarError
+from lce_car_ros.scene.frames import BASE_LINK, Transform, frame_matrices
 from lce_car_ros.scene.markers import MarkerSpec, MarkerType
+from lce_car_ros.scene.raster import Camera, Raster, box_triangles, cylinder_triangles, sphere_triangles
 
 Matrix = npt.NDArray[np.float64]
-SEGMENTS = 28
+LAYOUT = Path(__file__).resolve().parents[2] / "config" / "foxglove" / "lce_car.json"
+PANEL = "3D!lce_car"
 
 
 def rpy_matrix(roll: float, pitch: float, yaw: float) -> Matrix:
@@ -42,40 +55,21 @@ def _pose(xyz: str, rpy: str) -> Matrix:
     return out
 
 
-def _cylinder_mesh(radius: float, length: float, pose: Matrix) -> tuple[Matrix, Matrix, Matrix]:
-    """Side surface and caps of a cylinder along its z, centred, at ``pose`` (4 × 4)."""
-    a = np.linspace(0.0, 2.0 * math.pi, SEGMENTS)
-    z = np.array([-0.5 * length, -0.5 * length, 0.5 * length, 0.5 * length])
-    r = np.array([0.0, radius, radius, 0.0])
-    aa, zz = np.meshgrid(a, z)
-    rr = np.repeat(r[:, None], SEGMENTS, axis=1)
-    pts = np.stack([rr * np.cos(aa), rr * np.sin(aa), zz, np.ones_like(aa)], axis=-1) @ pose.T
-    return pts[..., 0], pts[..., 1], pts[..., 2]
+def _hex_rgb(text: str) -> tuple[float, float, float]:
+    h = text.lstrip("#")
+    return (int(h[0:2], 16) / 255, int(h[2:4], 16) / 255, int(h[4:6], 16) / 255)
 
 
-def _sphere_mesh(radius: float, pose: Matrix) -> tuple[Matrix, Matrix, Matrix]:
-    u, v = np.meshgrid(np.linspace(0, 2 * math.pi, 16), np.linspace(0, math.pi, 9))
-    pts = np.stack([radius * np.cos(u) * np.sin(v), radius * np.sin(u) * np.sin(v), radius * np.cos(v),
-                    np.ones_like(u)], axis=-1) @ pose.T
-    return pts[..., 0], pts[..., 1], pts[..., 2]
+def three_d_panel(layout: Path = LAYOUT) -> dict[str, Any]:
+    """The 3D panel's configuration in the layout file."""
+    config = json.loads(Path(layout).read_text(encoding="utf-8"))["configById"]
+    panel = config.get(PANEL)
+    if not isinstance(panel, dict):
+        raise LceCarError(f"{layout}: no panel {PANEL!r}; allowed: a layout with the lce_car 3D panel")
+    return panel
 
 
-def _box_faces(size: tuple[float, float, float], pose: Matrix) -> list[Matrix]:
-    hx, hy, hz = (0.5 * s for s in size)
-    corners = np.array([[sx * hx, sy * hy, sz * hz, 1.0] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    world = (corners @ pose.T)[:, :3]
-    faces = [(0, 1, 3, 2), (4, 5, 7, 6), (0, 1, 5, 4), (2, 3, 7, 6), (0, 2, 6, 4), (1, 3, 7, 5)]
-    return [world[list(f)] for f in faces]
-
-
-def draw_scene(ax: Any, urdf: str, tfs: tuple[Transform, ...], specs: tuple[MarkerSpec, ...]) -> None:
-    """Draw the URDF's visuals at the /tf poses and the markers into the 3D axes ``ax``."""
-    from mpl_toolkits.mplot3d.art3d import (  # type: ignore[import-untyped]  # noqa: PLC0415
-        Line3DCollection,
-        Poly3DCollection,
-    )
-
-    poses = frame_matrices(tfs)
+def _draw_urdf(raster: Raster, urdf: str, poses: dict[str, Matrix]) -> None:
     root = ET.fromstring(urdf)
     materials = {m.get("name"): [float(v) for v in (m.find("color").get("rgba") or "").split()]  # type: ignore[union-attr]
                  for m in root.findall("material")}
@@ -89,62 +83,126 @@ def draw_scene(ax: Any, urdf: str, tfs: tuple[Transform, ...], specs: tuple[Mark
                             else np.eye(4))
             material = visual.find("material")
             rgba = materials.get(material.get("name") if material is not None else None, [0.5, 0.5, 0.5, 1.0])
+            colour = (rgba[0], rgba[1], rgba[2], rgba[3])
             geometry = visual.find("geometry")
-            assert geometry is not None
-            cylinder, box = geometry.find("cylinder"), geometry.find("box")
+            if geometry is None:
+                continue
+            cylinder, box, sphere = geometry.find("cylinder"), geometry.find("box"), geometry.find("sphere")
             if cylinder is not None:
-                x, y, z = _cylinder_mesh(float(cylinder.get("radius", 0)), float(cylinder.get("length", 0)), pose)
-                ax.plot_surface(x, y, z, color=rgba[:3], alpha=rgba[3], linewidth=0, shade=True)
+                raster.triangles(cylinder_triangles(float(cylinder.get("radius", 0)),
+                                                    float(cylinder.get("length", 0)), pose, 48), colour)
             elif box is not None:
-                size = tuple(float(v) for v in (box.get("size") or "0 0 0").split())
-                ax.add_collection3d(Poly3DCollection(_box_faces((size[0], size[1], size[2]), pose),
-                                                     facecolor=rgba[:3], alpha=rgba[3]))
-    for spec in specs:
-        frame = poses[spec.frame_id]
-        pose = np.eye(4)
-        pose[:3, :3] = spec.orientation.matrix()
-        pose[:3, 3] = spec.position
-        pose = frame @ pose
-        colour = spec.colour.rgba()
-        pts = (np.c_[np.array(spec.points), np.ones(len(spec.points))] @ pose.T)[:, :3] if spec.points else None
-        if spec.type is MarkerType.CYLINDER:
-            x, y, z = _cylinder_mesh(0.5 * spec.scale[0], spec.scale[2], pose)
-            ax.plot_surface(x, y, z, color=colour[:3], alpha=colour[3], linewidth=0, shade=True)
-        elif spec.type is MarkerType.SPHERE:
-            x, y, z = _sphere_mesh(0.5 * spec.scale[0], pose)
-            ax.plot_surface(x, y, z, color=colour[:3], alpha=colour[3], linewidth=0, shade=True)
-        elif spec.type is MarkerType.LINE_STRIP and pts is not None:
-            ax.add_collection3d(Line3DCollection([pts], colors=[colour], linewidths=1.5))
-        elif spec.type is MarkerType.TRIANGLE_LIST and pts is not None:
-            ax.add_collection3d(Poly3DCollection(pts.reshape(-1, 3, 3), facecolor=colour[:3], alpha=colour[3],
-                                                 edgecolor="none"))
-        elif spec.type is MarkerType.TEXT_VIEW_FACING:
-            ax.text(*pose[:3, 3], spec.text, fontsize=7, ha="center", color="0.1")
+                size = [float(v) for v in (box.get("size") or "0 0 0").split()]
+                raster.triangles(box_triangles((size[0], size[1], size[2]), pose), colour)
+            elif sphere is not None:
+                raster.triangles(sphere_triangles(float(sphere.get("radius", 0)), pose), colour)
+
+
+def _draw_marker(raster: Raster, spec: MarkerSpec, frame: Matrix) -> tuple[Matrix, str] | None:
+    """Draw one marker; a text marker is returned (its position, its text) to be written last."""
+    pose = np.eye(4)
+    pose[:3, :3] = spec.orientation.matrix()
+    pose[:3, 3] = spec.position
+    pose = frame @ pose
+    colour = spec.colour.rgba()
+    points = (np.array(spec.points) @ pose[:3, :3].T + pose[:3, 3]) if spec.points else np.zeros((0, 3))
+    if spec.type is MarkerType.CYLINDER:
+        raster.triangles(cylinder_triangles(0.5 * spec.scale[0], spec.scale[2], pose), colour)
+    elif spec.type is MarkerType.SPHERE:
+        raster.triangles(sphere_triangles(0.5 * spec.scale[0], pose), colour)
+    elif spec.type is MarkerType.CUBE:
+        raster.triangles(box_triangles(spec.scale, pose), colour)
+    elif spec.type is MarkerType.LINE_STRIP and len(points) > 1:
+        raster.lines(np.stack([points[:-1], points[1:]], axis=1), colour, spec.scale[0])
+    elif spec.type is MarkerType.LINE_LIST and len(points) > 1:
+        raster.lines(points[: len(points) // 2 * 2].reshape(-1, 2, 3), colour, spec.scale[0])
+    elif spec.type is MarkerType.TRIANGLE_LIST and len(points) >= 3:
+        raster.triangles(points[: len(points) // 3 * 3].reshape(-1, 3, 3), colour, shade=False, double_sided=True)
+    elif spec.type is MarkerType.TEXT_VIEW_FACING:
+        return pose, spec.text
+    return None
+
+
+def _draw_grids(raster: Raster, panel: dict[str, Any], poses: dict[str, Matrix], pixel_m: float) -> None:
+    """The panel's ``foxglove.Grid`` layers: lines ``lineWidth`` pixels wide (at the target's distance)."""
+    for layer in panel.get("layers", {}).values():
+        if layer.get("layerId") != "foxglove.Grid" or not layer.get("visible", True):
+            continue
+        frame = poses.get(layer.get("frameId", "odom"))
+        if frame is None:
+            continue
+        size, divisions = float(layer.get("size", 10)), int(layer.get("divisions", 10))
+        offset = np.asarray(layer.get("position", (0, 0, 0)), dtype=float)
+        ticks = np.linspace(-0.5 * size, 0.5 * size, divisions + 1)
+        segments = [((t, -0.5 * size, 0.0), (t, 0.5 * size, 0.0)) for t in ticks] + \
+                   [((-0.5 * size, t, 0.0), (0.5 * size, t, 0.0)) for t in ticks]
+        world = (np.array(segments) + offset) @ frame[:3, :3].T + frame[:3, 3]
+        raster.lines(world, (*_hex_rgb(layer.get("color", "#248eff")), 1.0), float(layer.get("lineWidth", 1)) * pixel_m)
+
+
+def render_scene(urdf: str, tfs: tuple[Transform, ...], specs: tuple[MarkerSpec, ...], width_px: int = 960,
+                 height_px: int = 600, panel: dict[str, Any] | None = None) -> npt.NDArray[np.uint8]:
+    """The picture (height, width, 3) of the scene from the 3D panel's camera (default: the shipped layout's)."""
+    from PIL import Image, ImageDraw  # noqa: PLC0415
+
+    panel = three_d_panel() if panel is None else panel
+    poses = frame_matrices(tfs)
+    follow = poses.get(str(panel.get("followTf", BASE_LINK)), np.eye(4))[:3, 3]
+    camera = Camera.foxglove(panel["cameraState"], follow)
+    background = _hex_rgb(panel.get("scene", {}).get("backgroundColor", "#303030"))
+    raster = Raster(camera, width_px, height_px, background)
+    pixel_m = 2.0 * float(panel["cameraState"]["distance"]) * math.tan(0.5 * math.radians(camera.fovy_deg)) / height_px
+    _draw_grids(raster, panel, poses, pixel_m)
+    _draw_urdf(raster, urdf, poses)
+    texts = [t for spec in specs if spec.frame_id in poses
+             for t in [_draw_marker(raster, spec, poses[spec.frame_id])] if t is not None]
+    image = Image.fromarray(raster.image())
+    draw = ImageDraw.Draw(image)
+    font = _font(max(10, height_px // 45))
+    for pose, text in texts:
+        (x, y), w = raster.project(pose[:3, 3])
+        if w > camera.near:
+            draw.text((float(x), float(y)), text, fill=(20, 20, 25), font=font, anchor="mm")
+    out: npt.NDArray[np.uint8] = np.asarray(image).copy()
+    return out
+
+
+def _font(size: int) -> Any:
+    from PIL import ImageFont  # noqa: PLC0415
+
+    try:
+        import matplotlib  # noqa: PLC0415
+
+        return ImageFont.truetype(str(Path(matplotlib.get_data_path()) / "fonts" / "ttf" / "DejaVuSans.ttf"), size)
+    except (ImportError, OSError):
+        return ImageFont.load_default()
 
 
 def write_scene_picture(urdf: str, tfs: tuple[Transform, ...], specs: tuple[MarkerSpec, ...], target: Path,
-                        width_px: int = 800, height_px: int = 520) -> Path:
-    """A PNG of the scene seen from the car's right, slightly above and ahead, following base_link."""
-    import matplotlib  # noqa: PLC0415
+                        width_px: int = 960, height_px: int = 600, panel: dict[str, Any] | None = None) -> Path:
+    """A PNG of :func:`render_scene` at ``target``."""
+    from PIL import Image  # noqa: PLC0415
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    Image.fromarray(render_scene(urdf, tfs, specs, width_px, height_px, panel)).save(target, format="PNG")
+    return Path(target)
 
-    fig = plt.figure(figsize=(width_px / 100, height_px / 100), dpi=100)
-    ax = fig.add_subplot(projection="3d", computed_zorder=False)
-    draw_scene(ax, urdf, tfs, specs)
-    base = frame_matrices(tfs)["base_link"][:3, 3]
-    half = 0.11
-    ax.set_xlim(base[0] - 1.3 * half - 0.07, base[0] + 0.7 * half)
-    ax.set_ylim(-0.5 * half, 0.5 * half)
-    ax.set_zlim(-0.02, 0.14)
-    ax.set_box_aspect((2.0 * half + 0.07, half, 0.16))
-    ax.view_init(elev=18, azim=-70)
-    ax.set_xlabel("x (odom) [m]", fontsize=7)
-    ax.set_ylabel("y [m]", fontsize=7)
-    ax.set_zlabel("z [m]", fontsize=7)
-    ax.tick_params(labelsize=6)
-    fig.tight_layout()
-    fig.savefig(target, dpi=100)
-    plt.close(fig)
-    return target
+
+def picture_of_bag(bag: str | Path, t: float, target: str | Path, width_px: int = 960, height_px: int = 600,
+                   panel: dict[str, Any] | None = None) -> Path:
+    """A PNG of a recorded twin bag's scene at sim time ``t`` [τ] (the last exchange at or before it),
+    labelled with the run's pattern and v̄ as ``lce-car analyze`` finds them."""
+    from lce_car_ros.analysis.bag_series import load_run  # noqa: PLC0415
+    from lce_car_ros.scene.frames import transforms  # noqa: PLC0415
+    from lce_car_ros.scene.markers import markers  # noqa: PLC0415
+    from lce_car_ros.scene.outcome import run_label  # noqa: PLC0415
+    from lce_car_ros.scene.state import recorded_states  # noqa: PLC0415
+    from lce_car_ros.scene.urdf import robot_description  # noqa: PLC0415
+
+    run = load_run(bag)
+    times = run.series["t"]
+    if not (math.isfinite(t) and float(times[0]) <= t <= float(times[-1])):
+        raise LceCarError(f"{bag}: t = {t!r} τ; allowed: a recorded time, {float(times[0]):g} to {float(times[-1]):g}")
+    k = int(np.searchsorted(times, t + 1e-9, side="right") - 1)
+    (state,) = recorded_states(run, [k])
+    return write_scene_picture(robot_description(state.parameters), transforms(state), markers(state, run_label(run)),
+                               Path(target), width_px, height_px, panel)

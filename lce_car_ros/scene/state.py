@@ -14,10 +14,13 @@ from lce_car_ros.core.units import Scales
 
 @dataclass(frozen=True)
 class RunLabel:
-    """What the label says about the whole run: the pattern and v̄ [L_i/τ] (NaN if none)."""
+    """What the label says about the whole run: the pattern and v̄ [L_i/τ] (NaN if none);
+    ``mean_note``, shown after v̄, where it is not the run's converged answer ("so far",
+    "not converged: ...")."""
 
     pattern: str = "-"
     mean_speed: float = float("nan")
+    mean_note: str = ""
 
 
 NO_LABEL = RunLabel()
@@ -53,8 +56,9 @@ class CarState:
 
     @property
     def distance(self) -> float:
-        """x = R θ [L_i] along the road."""
-        return self.parameters.wheel_radius * self.theta
+        """x = R (θ − θ(0)) [L_i] along the road from where the car started (REP 105's odom origin;
+        θ(0) the parameter initial_angle, the angle of every segment's start)."""
+        return self.parameters.wheel_radius * (self.theta - self.parameters.initial_angle)
 
     @property
     def speed(self) -> float:

@@ -6,6 +6,15 @@ coloured rope, ball and spring inside are markers, see :mod:`lce_car_ros.scene.m
 Joints: ``wheel`` and ``rear_wheel`` continuous about +y (the angle θ on /joint_states and
 /tf), ``tube_<i>`` fixed to ``wheel`` with the transforms of
 :func:`lce_car_ros.scene.frames.tube_transforms`. Sizes as in :mod:`lce_car_ros.scene.geometry`.
+
+Masses (``<inertial>``, SI from the scales): each wheel is a solid disc of mass M m (M =
+mass_ratio, m = ball_mass), Iyy = ½ M m R² about its axle, Ixx = Izz = M m (3 R² + w²) / 12: two
+such wheels rolling without slipping have the moment 2 (½ + 1) M m R² = 3 M m R² about their
+contact points, eq. (17)'s 3 M R². Each ball is a solid sphere of mass m (2/5 m r²) in its tube's
+link, at its place at ambient temperature (L0 along the tube). base_link, the root, has none: the
+model gives the body no mass, and KDL (robot_state_publisher) refuses an inertia on the root.
+``<collision>``: the wheels and the body, with their visual shapes; the tubes have none (the model
+lets them sweep the road, where L0 + 1 > R).
 """
 
 from __future__ import annotations
@@ -38,11 +47,38 @@ Vec3 = tuple[float, float, float]
 
 
 def _visual(link: ET.Element, material: str, shape: str, size: dict[str, str],
-            xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0)) -> None:
+            xyz: Vec3 = (0.0, 0.0, 0.0), rpy: Vec3 = (0.0, 0.0, 0.0), *, collide: bool = False) -> None:
+    """A ``<visual>`` of ``link`` (and a ``<collision>`` of the same shape where ``collide``)."""
     visual = ET.SubElement(link, "visual")
     ET.SubElement(visual, "origin", xyz=_vec(*xyz), rpy=_vec(*rpy))
     ET.SubElement(ET.SubElement(visual, "geometry"), shape, size)
     ET.SubElement(visual, "material", name=material)
+    if collide:
+        collision = ET.SubElement(link, "collision")
+        ET.SubElement(collision, "origin", xyz=_vec(*xyz), rpy=_vec(*rpy))
+        ET.SubElement(ET.SubElement(collision, "geometry"), shape, size)
+
+
+def _inertial(link: ET.Element, mass_kg: float, inertia: Vec3, xyz: Vec3 = (0.0, 0.0, 0.0)) -> None:
+    """The ``<inertial>`` of ``link``: ``mass_kg`` at ``xyz``, principal moments (Ixx, Iyy, Izz) [kg m²]."""
+    inertial = ET.Element("inertial")
+    link.insert(0, inertial)
+    ET.SubElement(inertial, "origin", xyz=_vec(*xyz), rpy=_vec(0.0, 0.0, 0.0))
+    ET.SubElement(inertial, "mass", value=_f(mass_kg))
+    ixx, iyy, izz = inertia
+    ET.SubElement(inertial, "inertia", ixx=_f(ixx), ixy="0.0", ixz="0.0", iyy=_f(iyy), iyz="0.0", izz=_f(izz))
+
+
+def wheel_inertia(mass_kg: float, radius_m: float, width_m: float) -> Vec3:
+    """(Ixx, Iyy, Izz) of a solid disc of ``mass_kg`` with its axle along y."""
+    across = mass_kg * (3.0 * radius_m**2 + width_m**2) / 12.0
+    return across, 0.5 * mass_kg * radius_m**2, across
+
+
+def ball_inertia(mass_kg: float, radius_m: float) -> Vec3:
+    """(Ixx, Iyy, Izz) of a solid sphere."""
+    i = 0.4 * mass_kg * radius_m**2
+    return i, i, i
 
 
 def _cylinder(radius: float, length: float) -> dict[str, str]:
@@ -61,11 +97,14 @@ def robot_description(parameters: Parameters) -> str:
     base = ET.SubElement(robot, "link", name=BASE_LINK)
     beam = 0.2 * g.length_unit_m
     _visual(base, "body", "box", {"size": _vec(g.link_length_m, beam, beam)},
-            xyz=(-0.5 * g.link_length_m, 0.0, g.axle_height_m))
+            xyz=(-0.5 * g.link_length_m, 0.0, g.axle_height_m), collide=True)
 
+    ball_kg = parameters.ball_mass
+    wheel_kg = parameters.mass_ratio * ball_kg
     for name, x in ((WHEEL, 0.0), (REAR_WHEEL, -g.link_length_m)):
         link = ET.SubElement(robot, "link", name=name)
-        _visual(link, "tyre", "cylinder", _cylinder(g.wheel_radius_m, g.wheel_width_m), rpy=on_y)
+        _inertial(link, wheel_kg, wheel_inertia(wheel_kg, g.wheel_radius_m, g.wheel_width_m))
+        _visual(link, "tyre", "cylinder", _cylinder(g.wheel_radius_m, g.wheel_width_m), rpy=on_y, collide=True)
         joint = ET.SubElement(robot, "joint", name=name, type="continuous")
         ET.SubElement(joint, "parent", link=BASE_LINK)
         ET.SubElement(joint, "child", link=name)
@@ -79,6 +118,7 @@ def robot_description(parameters: Parameters) -> str:
     tube_length = g.rope_anchor_m - g.hub_radius_m
     for tf in tube_transforms(g):
         link = ET.SubElement(robot, "link", name=tf.child)
+        _inertial(link, ball_kg, ball_inertia(ball_kg, 0.5 * g.ball_diameter_m), xyz=(g.ball_offset_m, 0.0, 0.0))
         _visual(link, "glass", "cylinder", _cylinder(0.6 * g.tube_width_m, tube_length),
                 xyz=(g.hub_radius_m + 0.5 * tube_length, 0.0, 0.0), rpy=on_x)
         joint = ET.SubElement(robot, "joint", name=tf.child, type="fixed")

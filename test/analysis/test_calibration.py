@@ -81,6 +81,26 @@ def test_leave_one_out_picks_the_point_without_the_claim() -> None:
     assert (rounds["b"].mass_ratio, rounds["b"].agrees) == (1.0, False)
 
 
+def test_agreement_lists_where_each_claim_agrees() -> None:
+    a_yes, a_no = Claim("a", "", "", True), Claim("a", "", "", False)
+    b_no = Claim("b", "", "", False)
+    points = [cal.GridPoint(1.0, 2.0, (a_yes, b_no)), cal.GridPoint(2.0, 3.0, (a_no, b_no))]
+    assert cal.agreement(points) == {"a": ((1.0, 2.0),), "b": ()}  # b agrees nowhere: no round can predict it
+
+
+def test_the_fixed_grid_does_not_hold_the_defaults() -> None:
+    # Fixed before the fit by a rule that knows nothing of the defaults (issue 18 item 6)
+    assert cal.DEFAULT_MASS_RATIOS == (0.5, 1.0, 2.0, 4.0) and cal.DEFAULT_OFFSETS == (2.0, 3.0, 4.0)
+    defaults = Parameters()
+    assert defaults.mass_ratio not in cal.DEFAULT_MASS_RATIOS and defaults.ball_offset not in cal.DEFAULT_OFFSETS
+
+
+def test_rolls_checks_are_told_apart() -> None:
+    assert cal.is_rolls_check(Claim("rolls:damping=0.2", "", "", False))
+    assert not cal.is_rolls_check(Claim("trend:damping:v", "", "", True))
+    assert not cal.is_rolls_check(Claim("fig3:net_work", "", "", False))
+
+
 def test_grid_is_checked_before_running() -> None:
     with pytest.raises(ParameterError):
         cal.check_grid((), (3.0,))

@@ -92,3 +92,20 @@ def test_bad_studies_are_refused() -> None:
         conv.convergence_study(steps=(1e-3, -1.0))
     with pytest.raises(LceCarError, match="a case that rolls"):
         conv.convergence_study(Parameters().replace(limit_temperature=0.0), steps=(2e-3, 1e-3), t_end=200.0)
+
+
+def test_rk4_is_fourth_order_away_from_events() -> None:
+    """Issue 18: with θ0 = 2π nothing switches, and the global order is RK4's own."""
+    s = conv.smooth_order()
+    assert s.stops == 0 and len(s.errors) == 4
+    assert 3.8 < s.order < 4.2
+    assert s.errors[0] > s.errors[-1] > 0
+
+
+def test_the_zone_timing_check_sees_the_first_order() -> None:
+    """rk4's zone switches against the reference's exact edge times: delays O(dt), on every switch."""
+    rows = conv.event_timing()
+    assert all(r.matched >= 20 for r in rows)
+    order = conv.fit_order([r.dt for r in rows], [r.mean_delay for r in rows])
+    assert 0.7 < order < 1.3
+    assert all(r.mean_delay < 5 * r.dt for r in rows)

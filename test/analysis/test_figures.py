@@ -70,14 +70,22 @@ def test_fig2_has_four_panels_and_zooms_on_the_last_cycles(rolling: Trajectory, 
     course = next(ax for ax in fig.axes if ax.get_title().startswith("(c)"))
     (line,) = course.get_lines()
     t = line.get_xdata()
-    start = rolled.boundaries[-5, 0]
-    assert t[0] >= start and t[-1] == rolled.t[-1]  # the last 4 whole cycles, not 300 τ
-    assert 3.5 < (t[-1] - t[0]) / summarize(rolling).period < 5.0
+    start, end = rolled.boundaries[-5, 0], rolled.boundaries[-1, 0]
+    assert t[0] >= start and t[-1] <= end  # the last 4 whole cycles, not 300 τ, no trailing part
+    assert t[0] - start < 0.011 and end - t[-1] < 0.011  # to the sample (dt 0.01)
+    entries = rolled.boundaries[:, 0]
+    assert ((entries > t[0] - 0.011) & (entries < t[-1] + 0.011)).sum() == 5  # 4 cycles: 5 zone entries
+    assert 3.9 < (t[-1] - t[0]) / summarize(rolling).period < 4.1  # (the old window showed about 5)
+    assert "last 4 cycles" in course.get_title()
     strips = [ax for ax in fig.axes if ax.get_title().startswith("whole run")]
-    assert len(strips) == 1  # the rolling run's whole-run companion; the static run is shown whole
-    assert strips[0].get_xlim() == (0.0, rolled.t[-1])
+    assert len(strips) == 2  # both runs' whole-run companions
+    assert sorted(ax.get_xlim() for ax in strips) == [(0.0, still.t[-1]), (0.0, rolled.t[-1])]
     static_course = next(ax for ax in fig.axes if ax.get_title().startswith("(a)"))
-    assert static_course.get_lines()[0].get_xdata()[0] == 0.0
+    ts = static_course.get_lines()[0].get_xdata()
+    stop = fg.stop_time(still)
+    assert stop is not None and 60.0 < stop < 90.0  # stops at t ≈ 76 (the fixture)
+    assert ts[0] == 0.0 and stop < ts[-1] <= 1.26 * stop  # the decay to its stop, not the whole run
+    assert f"to its stop (t̄ = {stop:.3g})" in static_course.get_title()
     fg.pyplot().close(fig)
 
 

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from lce_car_ros.analysis.phase import check_grid, phase_diagram
+from lce_car_ros.analysis.phase import CURVE_POINTS, check_grid, phase_diagram
 from lce_car_ros.analysis.pool import default_runner
 from lce_car_ros.core.errors import ParameterError
 from lce_car_ros.core.schema import Parameters
@@ -23,6 +23,14 @@ def test_phase_diagram_boundaries() -> None:
     for a, t_m, t_p in zip(d.alpha, d.analytic_t0, d.printed_t0, strict=True):
         assert t_m == pytest.approx(k * base.mass_ratio / a, rel=1e-6)  # α T0 = 2δM(k_s+k_l)/k_l
         assert t_p == pytest.approx(k / a, rel=1e-6)
+    # the drawn curves: eq. (21) at CURVE_POINTS α (a smooth curve, not the grid's 3 points)
+    assert len(d.curve_alpha) == len(d.curve_t0) == len(d.curve_printed_t0) == CURVE_POINTS
+    assert list(d.curve_alpha) == sorted(d.curve_alpha)
+    assert d.curve_alpha[0] == pytest.approx(0.15) and d.curve_alpha[-1] == pytest.approx(0.35)
+    drawn = [(a, t) for a, t in zip(d.curve_alpha, d.curve_t0, strict=True) if math.isfinite(t)]
+    assert len(drawn) == CURVE_POINTS  # k M / α lies inside [0, 1.4] for every α in [0.15, 0.35]
+    for a, t_m in drawn:
+        assert t_m == pytest.approx(k * base.mass_ratio / a, rel=1e-6)
     for initial in ("paper", "rest"):
         for ia, t_sim in enumerate(d.simulated_t0[initial]):
             row = d.patterns[initial][ia]

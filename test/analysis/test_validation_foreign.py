@@ -19,7 +19,7 @@ from lce_car_ros.cli.main import main
 from lce_car_ros.core.coupling import CoupledRun
 from test.bag.twin_bag import _array, _ns, write_twin_bag
 
-EXCHANGES = 100
+EXCHANGES = 400  # 20 τ: a cycle in the second half (a run with none is undetermined: no MATCH)
 FOREIGN = {"ignored": 5, "by_topic": {"/lce_car/parameter_changes": 1, "/lce_car/wheel_step": 4}}
 
 

@@ -105,7 +105,7 @@ def test_metadata_alias_bomb_is_refused_before_expansion(tmp_path: Path) -> None
     started = time.perf_counter()
     with pytest.raises(BagError, match="aliases"):
         read_bag(bag)
-    assert time.perf_counter() - started < 1.0
+    assert time.perf_counter() - started < 15.0  # a hang bound: the expansion would take minutes
 
 
 # ---- CRCs outside the chunks ----------------------------------------------------------------------
@@ -171,7 +171,7 @@ def test_a_zstd_bomb_is_never_decompressed_past_its_claimed_size(tmp_path: Path)
     bag = _hand_made(tmp_path / "bomb", chunk)
     started = time.perf_counter()
     result = scan(_mcap(bag))
-    assert time.perf_counter() - started < 2.0
+    assert time.perf_counter() - started < 15.0  # a hang bound
     assert "decompresses to more than 1000 bytes" in (result.problem or "")
 
 

@@ -61,7 +61,7 @@ def test_hostile_payload_is_one_line_exit_2(case: str, source: Path, tmp_path: P
     started = time.perf_counter()
     with pytest.raises(BagError) as err:
         load_run(bag)
-    assert time.perf_counter() - started < 5.0
+    assert time.perf_counter() - started < 15.0  # a hang bound
     assert topic in str(err.value) or "exchange" in str(err.value)
     for command in ("analyze", "validate"):
         out, errs = io.StringIO(), io.StringIO()
@@ -85,7 +85,7 @@ def test_first_gap_is_found_without_a_range_over_k(source: Path, tmp_path: Path)
     bag = rewrite(source, tmp_path / "far", replace_array(WHEEL, 30, far))
     started = time.perf_counter()
     run = load_run(bag)
-    assert time.perf_counter() - started < 5.0
+    assert time.perf_counter() - started < 15.0  # a hang bound
     assert run.gaps == (f"{WHEEL} k = 30",)
 
 

@@ -101,7 +101,7 @@ def test_hostile_yaml_is_refused_quickly_in_one_short_line(text, line, fragment)
     started = time.perf_counter()
     with pytest.raises(ConfigError) as err:
         parse_parameter_text(text, "bomb.yaml")
-    assert time.perf_counter() - started < 2.0
+    assert time.perf_counter() - started < 15.0  # a hang bound (issue 20)
     message = str(err.value)
     assert fragment in message
     assert err.value.line == line

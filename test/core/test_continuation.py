@@ -12,6 +12,7 @@ from lce_car_ros.analysis.pool import default_runner
 from lce_car_ros.core.continuation import (
     BifurcationKind,
     ContinuationError,
+    EndKind,
     continue_orbit,
     static_holding,
 )
@@ -71,3 +72,32 @@ def test_static_branch_holding_fraction() -> None:
 def test_no_rolling_orbit_at_either_end_is_one_clear_error() -> None:
     with pytest.raises(ContinuationError, match="no converged rolling orbit"):
         continue_orbit(Parameters(), "limit_temperature", 0.0, 0.1)
+
+
+def test_the_end_does_not_depend_on_the_range_asked_for(t0_branch) -> None:  # type: ignore[no-untyped-def]
+    """Issue 18: from the same start, any stop past the end gives the same flip and end (the flip is
+    bisected to CHANGE_TOLERANCE, the followed attractor stepped by a share of |flip − start|)."""
+    other = continue_orbit(Parameters(), "limit_temperature", 1.0, 0.4)
+    for a, b in ((t0_branch, other), (other, t0_branch)):
+        assert a.bifurcations[0].kind is BifurcationKind.FLIP
+        assert a.critical is not None and a.critical.kind is BifurcationKind.LOST
+        assert a.bifurcations[0].value == pytest.approx(b.bifurcations[0].value, rel=2e-7)
+    step = 1e-3 * (1.0 - t0_branch.bifurcations[0].value) / 2**10
+    assert abs(t0_branch.critical.value - other.critical.value) <= 2 * step
+    # the followed attractor is lost past the flip, where a fine hysteresis sweep (1e-5 steps,
+    # each from the previous converged attractor) last rolls at 0.43731 and is static at 0.43730
+    assert 0.43729 < t0_branch.critical.value < 0.43732 < t0_branch.bifurcations[0].value
+    # the period-2 orbit that takes over stops within its cycle, and stiction then holds the wheel
+    assert t0_branch.critical.end is EndKind.TOUCH and t0_branch.critical.cycles == 2
+
+
+def test_the_damping_end_is_found_and_named() -> None:
+    """Issue 18: the rolling orbit at β = 0.1898 was reported static (a missed zone entry) and the
+    end a "touch" at 0.18973 by a 5 % heuristic; an independent model rolls at 0.1900 and rests at
+    0.1902. Now: the flip near 0.19015, past which nothing rolling takes over (the wheel rests)."""
+    branch = continue_orbit(Parameters(), "damping", 0.01, 0.3)
+    c = branch.critical
+    assert c is not None and c.kind is BifurcationKind.LOST
+    assert abs(c.value - 0.1901) < 2e-4
+    assert branch.bifurcations[0].kind is BifurcationKind.FLIP
+    assert c.end is EndKind.SUBCRITICAL

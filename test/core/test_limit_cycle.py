@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -152,7 +153,10 @@ def test_a_non_finite_start_is_not_converged_not_a_crash() -> None:
     assert not found.converged and "not a finite state" in found.reason
 
 
-def test_the_search_stops_at_its_time_budget() -> None:
+def test_the_search_stops_at_its_returns_budget_and_has_no_clock() -> None:
     p = Parameters().replace(wheel_radius=64.0)  # decays over ~1e5 τ: thousands of returns
-    found = find_attractor(p, budget=SearchBudget(max_newton=0, max_returns=10**6, max_seconds=0.05))
-    assert not found.converged and "budget" in found.reason and found.compute_s < 5.0
+    found = find_attractor(p, budget=SearchBudget(max_newton=0, max_returns=40))
+    assert not found.converged and "within 40 returns" in found.reason
+    again = find_attractor(p, budget=SearchBudget(max_newton=0, max_returns=40))
+    assert again.as_dict() == found.as_dict()  # the same answer, however long it took
+    assert "max_seconds" not in {f.name for f in dataclasses.fields(SearchBudget)}

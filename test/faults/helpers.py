@@ -1,15 +1,17 @@
 """Shared pieces of the fault suite: exact message counts of a run, process memory and
-sockets from /proc, a recording twin as a child process, and bag checks (no ROS import)."""
+sockets from /proc, a recording twin as a child process (``run_twin``, or ``lce-car sim
+--processes`` with its node children), and bag checks (no ROS import)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -169,6 +171,49 @@ def start_twin(bag: Path | None, duration: float, mode: str = "composed", rtf: f
                              repr(rtf)],
                             cwd=REPO, env=child_env(), stdout=stdout, stderr=subprocess.PIPE,
                             start_new_session=True)
+
+
+@contextlib.contextmanager
+def processes_sim(workdir: Path, bag: Path, *args: str, first_line_s: float = 90.0
+                  ) -> Iterator[tuple[subprocess.Popen[str], list[str]]]:
+    """``lce-car sim --processes --bag BAG --json ARGS`` (text pipes) running in ``workdir``,
+    yielded with the stderr lines read up to its first status line (it is then running: its node
+    children are up and the lockstep has begun); killed on the way out if it still runs."""
+    sim = subprocess.Popen([sys.executable, "-m", "lce_car_ros.cli.main", "sim", "--processes", "--bag", str(bag),
+                            "--json", *args], cwd=workdir, env=child_env(), stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    lines: list[str] = []
+    try:
+        assert sim.stderr is not None
+        deadline = time.monotonic() + first_line_s
+        while time.monotonic() < deadline:
+            line = sim.stderr.readline()
+            lines.append(line)
+            if not line or "v̄ so far" in line:
+                break
+        assert sim.poll() is None, "".join(lines[-5:])
+        yield sim, lines
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+
+
+def node_child(parent: int, name: str) -> int:
+    """The pid of the descendant of ``parent`` whose command line names ``name`` (a node module)."""
+    for pid in descendants(parent):
+        try:
+            if name.encode() in Path(f"/proc/{pid}/cmdline").read_bytes():
+                return pid
+        except FileNotFoundError:
+            continue
+    raise AssertionError(f"no {name} child of {parent}")
+
+
+def validate_cli(bag: Path, timeout: float = 300.0) -> subprocess.CompletedProcess[str]:
+    """``lce-car validate BAG`` in a child process (stdout, stderr as text)."""
+    return subprocess.run([sys.executable, "-m", "lce_car_ros.cli.main", "validate", str(bag)], env=child_env(),
+                          capture_output=True, text=True, timeout=timeout, check=False)
 
 
 def wait_for_steps(mcap: Path, at_least: int, child: subprocess.Popen[bytes] | None = None,

@@ -7,9 +7,14 @@ whether the recovered bag validates. Nothing here asserts; callers judge.
 
 from __future__ import annotations
 
+import math
 import os
 import random
+import re
 import signal
+import subprocess
+import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +34,7 @@ class Outcome:
     repaired: bool = False
     bag_steps: int = 0  # wheel steps the (repaired) bag holds
     seen_before_kill: int = 0  # wheel steps the observer had before the signal
+    on_disk_before_kill: int = 0  # wheel steps in the file's complete chunks, counted just before the signal
     lost: int = 0  # of those, missing from the bag
     lost_older_than_1s: int = 0  # of those, seen more than 1 s of wall time before the signal
     lost_window_s: float = 0.0  # wall time between the signal and the oldest lost step's arrival
@@ -66,7 +72,7 @@ def _judge(out: Outcome, bag: Path, workdir: Path, observer: Observer, killed_at
     out.lost_older_than_1s = sum(1 for t in lost.values() if t < killed_at - 1.0)
     out.lost_window_s = killed_at - min(lost.values()) if lost else 0.0
     try:
-        out.validated = validate(load_run(readable)).passed
+        out.validated = consistent(validate(load_run(readable)))
     except BagError as exc:
         out.validated = False
         out.problems.append(f"validate: {exc}")
@@ -84,6 +90,7 @@ def kill_sim(workdir: Path, sig: signal.Signals, seed: int, duration: float = 40
     try:
         wait_for_steps(bag / "bag_0.mcap", 20, child)
         time.sleep(delay)
+        out.on_disk_before_kill = wait_for_steps(bag / "bag_0.mcap", 0, child)
         killed_at = time.monotonic()
         out.exit_code = kill(child, sig)
         stdout = child.stdout.read().decode() if child.stdout else ""
@@ -114,12 +121,26 @@ def kill_recorder(workdir: Path, sig: signal.Signals, seed: int) -> Outcome:
         twin.run()
         wait_for_steps(twin.bag / "bag_0.mcap", 20, twin.recorder)
         time.sleep(delay)
+        out.on_disk_before_kill = wait_for_steps(twin.bag / "bag_0.mcap", 0, twin.recorder)
         killed_at = time.monotonic()
         out.exit_code = kill(twin.recorder, sig)
         twin.observer.wait_for_k(twin.observer.max_k() + 5)  # the twin runs on without its recorder
     finally:
         twin.close()
     return _judge(out, twin.bag, workdir, twin.observer, killed_at)
+
+
+def consistent(report: Any) -> bool:
+    """The bag is the twin's run: every replica, pointwise and parameter check passed, and the
+    invariants too unless the bag is too short to hold a whole cycle (a kill at a random point
+    can leave 1-15 τ; validate then says MISMATCH, undetermined: no MATCH without a check)."""
+    data = [c for c in report.checks if c.group != "invariants"]
+    invariants = [c for c in report.checks if c.group == "invariants"]
+    short = any(c.name == "pattern" and c.value == "undetermined" for c in invariants)
+    return bool(data) and all(c.passed for c in data) and (short or all(c.passed for c in invariants))
+
+
+DETECT_WITHIN_S = 15.0  # a hang bound; the latency (~1 s idle) is benchmarks/faults_report.py's figure
 
 
 @dataclass
@@ -166,13 +187,18 @@ def kill_node(workdir: Path, victim_name: str, seed: int) -> NodeKill:
         out.k_after_stall = twin.observer.max_k()
         time.sleep(1.0)
         out.k_later = twin.observer.max_k()
-        with twin.observer._lock:
-            diags = list(twin.observer.diagnostics)
+        while True:  # every survivor names the victim: waited for up to DETECT_WITHIN_S (a hang bound)
+            with twin.observer._lock:
+                diags = list(twin.observer.diagnostics)
+            for n in survivors:
+                hits = [at - killed_at for at, s in diags if s.name == STATUS_NAME and s.hardware_id == n.value
+                        and s.level == b"\x02" and victim.value in s.message and at >= killed_at]
+                if hits:
+                    out.detected_s[n.value] = min(hits)
+            if len(out.detected_s) == len(survivors) or time.monotonic() > killed_at + DETECT_WITHIN_S:
+                break
+            time.sleep(0.1)
         for n in survivors:
-            hits = [at - killed_at for at, s in diags if s.name == STATUS_NAME and s.hardware_id == n.value
-                    and s.level == b"\x02" and victim.value in s.message and at >= killed_at]
-            if hits:
-                out.detected_s[n.value] = min(hits)
             out.logged[n.value] = any(f"peer {victim.value} missing" in line for line in twin.log(n).splitlines())
         restarted_at = time.monotonic()
         twin.start(victim, paused=False)
@@ -216,7 +242,7 @@ def kill_node(workdir: Path, victim_name: str, seed: int) -> NodeKill:
 
         out.replica_equal = sorted(steps) == list(range(max(steps) + 1)) and all(
             bits(v) == bits(run.wheel_steps[k].data) for k, v in steps.items())
-        out.validated = validate(load_run(twin.bag)).passed
+        out.validated = consistent(validate(load_run(twin.bag)))
     except Exception as exc:
         out.problems.append(f"{type(exc).__name__}: {exc}")
     return out
@@ -392,3 +418,108 @@ def segment_unequal(data: dict[int, bytes], changes: Any = ()) -> list[int]:
 
     return [k for k, raw in sorted(data.items())
             if bits(struct.unpack(f"<{len(raw) // 8}d", raw)) != bits(run.wheel_steps[k].data)]
+
+
+GONE_WITHIN_S = 15.0  # the package's lease is 3 s, Fast DDS's default 20 s (nodes/_dds.py)
+STATUS_LINE = re.compile(r"t =\s+([0-9.]+) τ")
+
+
+@dataclass
+class ObserverKill:
+    """A standalone recorder SIGKILLed beside a paced composed ``sim`` (``--rtf 5``)."""
+
+    present_before: bool = False  # the recorder's node was in the DDS graph before the kill
+    gone_after_s: float | None = None  # wall s from the kill until it left the graph (None: not in GONE_WITHIN_S)
+    lines_before: int = 0  # status lines read before the kill
+    lines_after: int = 0  # status lines read in the 9 s after it
+    tau_at_kill: float = math.nan  # sim time of the last status line before the kill
+    tau_after: float = math.nan  # sim time of the last status line in the 9 s after it
+    rate_before: float = math.nan  # τ per wall s over the status lines before the kill
+    rate_after: float = math.nan  # τ per wall s from the last line before the kill to the last after it
+    exit_code: int | None = None
+    stop_s: float = math.nan  # wall s from SIGINT to the sim's exit
+    interrupted: bool = False  # the summary says the run was interrupted
+
+
+def _status_times(proc: subprocess.Popen[str], until: float, lines: int = 1000) -> list[tuple[float, float]]:
+    """(wall s, sim τ) of the status lines read until wall time ``until`` (at most ``lines``)."""
+    assert proc.stderr is not None
+    out: list[tuple[float, float]] = []
+    while time.monotonic() < until and len(out) < lines:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        m = STATUS_LINE.search(line)
+        if m:
+            out.append((time.monotonic(), float(m.group(1))))
+    return out
+
+
+def kill_observer(workdir: Path) -> ObserverKill:
+    """SIGKILL a standalone recorder while a paced composed ``sim --rtf 5 --no-record`` runs; the
+    status lines' sim time before and after, and when the recorder's node left the graph."""
+    import rclpy
+    from rclpy.node import Node
+
+    from lce_car_ros.nodes.topics import RECORDER_NODE
+    from test.faults.helpers import child_env
+
+    def present(node: Node) -> bool:
+        return any(name == RECORDER_NODE for name, _ns in node.get_node_names_and_namespaces())
+
+    out = ObserverKill()
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    graph = Node("observer_kill_graph", context=context)
+    recorder = subprocess.Popen([sys.executable, "-m", "lce_car_ros.nodes.recorder", "--ros-args", "-p",
+                                 f"bag:={workdir / 'bag'}"], env=child_env(), stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+    sim: subprocess.Popen[str] | None = None
+    try:
+        until = time.monotonic() + GONE_WITHIN_S
+        while not present(graph) and time.monotonic() < until:
+            time.sleep(0.1)
+        out.present_before = present(graph)
+        sim = subprocess.Popen([sys.executable, "-m", "lce_car_ros.cli.main", "sim", "--duration", "0", "--rtf", "5",
+                                "--no-record"], cwd=workdir, env=child_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+        before = _status_times(sim, time.monotonic() + 60, lines=1)  # running
+        before += _status_times(sim, time.monotonic() + 4.5)  # two more lines, the recorder matched
+        recorder.kill()
+        killed_at = time.monotonic()
+        recorder.wait()
+        watch_until = killed_at + GONE_WITHIN_S
+
+        def watch() -> None:
+            while time.monotonic() < watch_until:
+                if not present(graph):
+                    out.gone_after_s = time.monotonic() - killed_at
+                    return
+                time.sleep(0.1)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        after = _status_times(sim, time.monotonic() + 9.0)
+        t0 = time.monotonic()
+        sim.send_signal(signal.SIGINT)
+        stdout, _err = sim.communicate(timeout=30)
+        out.stop_s = time.monotonic() - t0
+        out.exit_code = sim.returncode
+        out.interrupted = "interrupted" in stdout
+        watcher.join(timeout=max(0.0, watch_until - time.monotonic()) + 1.0)
+    finally:
+        for p in (recorder, sim):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait()
+        graph.destroy_node()
+        rclpy.shutdown(context=context)
+    out.lines_before, out.lines_after = len(before), len(after)
+    if before:
+        out.tau_at_kill = before[-1][1]
+    if len(before) >= 2:
+        out.rate_before = (before[-1][1] - before[0][1]) / (before[-1][0] - before[0][0])
+    if before and after:
+        out.tau_after = after[-1][1]
+        out.rate_after = (after[-1][1] - before[-1][1]) / (after[-1][0] - before[-1][0])
+    return out

@@ -36,8 +36,8 @@ from test.faults.test_isolation import Intruder
 
 pytestmark = pytest.mark.ros
 
-DURATION = 10.0  # τ: 200 exchanges
-EXCHANGES = 200
+DURATION = 20.0  # τ: 400 exchanges (a run without a whole cycle is no MATCH: its invariants are undetermined)
+EXCHANGES = 400
 
 
 def _start_recorder(bag: Path) -> subprocess.Popen[str]:

@@ -2,7 +2,8 @@
 
 The survivors stop advancing (the lockstep takes no step on stale input: every recorded wheel
 step is bit-equal to the uninterrupted in-process run), name the missing peer in their log and
-on /diagnostics (status ``lce_car/peers``, level ERROR) within one second of wall time, and the
+on /diagnostics (status ``lce_car/peers``, level ERROR) (within a second of wall time on an idle
+machine: benchmarks/faults_report.py prints the latency; here a 15 s hang bound), and the
 recorder's bag stays valid. Started again, the node is seen back by the survivors and the run
 resumes: the restarted node restores the newest snapshot of its previous life that its peers
 hold (``topics.SNAPSHOT_EVERY`` = 200 exchanges; before the first one it starts at exchange 0)
@@ -36,8 +37,10 @@ def _check(victim: str, tmp_path: Path) -> None:
     # few exchanges late on a busy machine: up to 4 were seen after it), then nothing for a second
     assert out.k_at_kill >= 60, where
     assert out.k_after_stall - out.k_at_kill <= 10 and out.k_later == out.k_after_stall, where
-    # name the missing peer, in the log and on /diagnostics, within a second
-    assert set(out.detected_s) == survivors and max(out.detected_s.values()) <= 1.0, where
+    # name the missing peer, in the log and on /diagnostics: bounded here only against a hang (15 s;
+    # issue 20: a wall time in a test fails on a loaded machine); the latency, within a second on an
+    # idle one, is a figure printed by benchmarks/faults_report.py
+    assert set(out.detected_s) == survivors and max(out.detected_s.values()) <= 15.0, where
     assert all(out.logged[n] for n in survivors), where
     # the bag stays valid and every step taken is the uninterrupted run's
     assert out.bag_complete and out.replica_equal and out.validated, where

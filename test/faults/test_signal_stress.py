@@ -27,7 +27,7 @@ from test.faults.helpers import child_env
 
 pytestmark = pytest.mark.ros
 
-EXIT_S = 5.0
+EXIT_S = 15.0  # a hang bound (issue 20); the speed: benchmarks/bench_stop.py
 
 
 def _sim(namespace: str, *args: str) -> subprocess.Popen[str]:
@@ -107,7 +107,7 @@ def _stop_within(proc: subprocess.Popen[str], sig: signal.Signals) -> tuple[floa
 
 @pytest.mark.parametrize(("sig", "mode"), [(signal.SIGINT, ()), (signal.SIGTERM, ("--processes",))],
                          ids=["SIGINT-composed", "SIGTERM-processes"])
-def test_sim_stops_within_5_s_after_pause_step_and_rtf_changes(ros_domain: int, sig: signal.Signals,
+def test_sim_stops_after_pause_step_and_rtf_changes(ros_domain: int, sig: signal.Signals,
                                                               mode: tuple[str, ...]) -> None:
     del ros_domain
     car1 = _sim("/car1", *mode)

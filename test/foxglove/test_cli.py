@@ -19,7 +19,7 @@ import pytest
 from lce_car_ros.cli.main import main
 from test.faults.helpers import child_env
 
-STOP_WITHIN_S = 2.0
+STOP_WITHIN_S = 15.0  # a hang bound (issue 20); the speed: benchmarks/bench_stop.py
 
 
 def _sim(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
@@ -98,7 +98,10 @@ def test_a_signal_stops_sim_and_its_live_view_within_2_s(ros_domain: int, tmp_pa
                                  "(in Foxglove: Open connection → Foxglove WebSocket)"), first
         client = FoxgloveClient(f"ws://127.0.0.1:{port}")
         assert client.wait(lambda g: "/odom" in g.channels, 30)
-        client.subscribe({1: "/odom", 2: "/lce_car/markers", 3: "/tf", 4: "/robot_description"})
+        wanted = {1: "/odom", 2: "/lce_car/markers", 3: "/tf", 4: "/robot_description"}
+        if "/tf_static" in client.got.channels:  # the fixed joints, once, transient-local (issue 21 item 3)
+            wanted[5] = "/tf_static"
+        client.subscribe(wanted)
         assert client.wait(lambda g: len(g.data.get(1, ())) >= 10 and len(g.data.get(2, ())) >= 2
                            and len(g.data.get(3, ())) >= 2 and len(g.data.get(4, ())) == 1, 60), \
             {k: len(v) for k, v in client.got.data.items()}
@@ -131,14 +134,14 @@ def _check_scene(client: Any) -> None:
     assert channels["/lce_car/markers"]["schemaName"] == "visualization_msgs/msg/MarkerArray"
     ((_, urdf),) = client.got.data[4]
     assert "<robot" in store.deserialize_cdr(urdf, "std_msgs/msg/String").data
-    children = {t.child_frame_id for _, m in client.got.data[3]
+    children = {t.child_frame_id for key in (3, 5) for _, m in client.got.data.get(key, ())
                 for t in store.deserialize_cdr(m, "tf2_msgs/msg/TFMessage").transforms}
-    assert {"base_link", "wheel", "tube_0", "tube_1"} <= children
+    assert {"base_link", "wheel", "tube_0", "tube_1"} <= children  # on /tf, or the tubes on /tf_static
     for stamp, payload in client.got.data[2]:
         markers = store.deserialize_cdr(payload, "visualization_msgs/msg/MarkerArray").markers
         (label,) = [m for m in markers if m.ns == "label"]
         assert label.header.stamp.sec * 1_000_000_000 + label.header.stamp.nanosec == stamp
-        assert "running" in label.text
+        assert "pattern: at the run's end" in label.text and "(so far)" in label.text  # scene.live.RUNNING
 
 
 def test_the_cli_defaults_are_the_servers() -> None:

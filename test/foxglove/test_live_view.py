@@ -175,7 +175,7 @@ def test_live_view_relays_the_twin_and_maps_its_parameters(ros_domain: int) -> N
         assert abs(header_ns - k * step_ns) <= 1.0 and k <= n
         step = replica.wheel_steps[k].data
         assert (msg.header.frame_id, msg.child_frame_id) == ("odom", "base_link")
-        assert msg.pose.pose.position.x == radius_m * step[6], f"odom x at k = {k}"
+        assert msg.pose.pose.position.x == radius_m * (step[6] - params.initial_angle), f"odom x at k = {k}"
         assert msg.twist.twist.linear.x == radius_m * step[7], f"odom v at k = {k}"
     assert max(m.pose.pose.position.x for _, m in odom) > min(m.pose.pose.position.x for _, m in odom)
     seen_tubes = set()
@@ -241,6 +241,32 @@ def test_close_is_prompt_and_frees_the_port() -> None:
     took = time.monotonic() - t0
     assert client.closed.wait(5)
     client.close()
-    assert took < 0.5, f"close took {took:.2f} s"
+    assert took < 15.0, f"close took {took:.2f} s"  # a hang bound (issue 20), not a speed claim
     again = bind("127.0.0.1", port)  # the port is free again
     again.close()
+
+
+def test_the_relays_label_knows_v_so_far_when_the_view_starts_mid_run() -> None:
+    """A client that subscribes after the lockstep history has moved past k = 0 (topics.DEPTH
+    exchanges) gets the arrays from some k0 > 0 on: the label's v̄ so far is R (θ − θ(0)) / t
+    with the run's θ(0), not "-" (issue 21)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from lce_car_ros.foxglove.server import relay_scene
+    from lce_car_ros.scene.messages import MARKERS
+
+    params = Parameters()
+    run = CoupledRun(params, exchange_dt=DT)
+    run.run(80)
+    scene = relay_scene(params, every=4)
+    records = [r for k in range(40, 81) for r in (*scene.add_step(run.wheel_steps[k].data),
+                                                  *scene.add_law(run.laws[k].data)) if r.topic == MARKERS]
+    assert len(records) == 11  # k = 40, 44, ..., 80
+    decode = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr
+    for k, record in zip(range(40, 81, 4), records, strict=True):
+        label = next(m.text for m in decode(record.data, "visualization_msgs/msg/MarkerArray").markers
+                     if m.ns == "label")
+        step = run.wheel_steps[k].data
+        t = step[1] / params.time_scale
+        mean = params.wheel_radius * (step[6] - params.initial_angle) / t
+        assert f"v̄ = {mean:.4g} L_i/τ (so far)" in label, (k, label)

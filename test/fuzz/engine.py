@@ -8,7 +8,7 @@ passes when the command ends with exit status 0, 1 or 2, prints no traceback, ta
 CLI cases run in-process through :func:`lce_car_ros.cli.main.main` (stdout strict UTF-8 as on
 a terminal, stderr with backslash escapes as Python's own); :func:`run_subprocess` runs the
 same argv as a real ``lce-car`` process. In-process, memory is the peak of the RSS sampled
-every 5 ms; in a subprocess, the child's ``ru_maxrss``. In-process times are taken after one
+every 5 ms; in a subprocess, the child's own peak (:func:`run_subprocess`). In-process times are taken after one
 warm-up run of ``simulate`` and ``validate`` (:func:`_warm_up`: numba's first compile).
 Inputs that are valid but long by design (``critical``, ``sweep``, ``reproduce``, a
 ``simulate`` of more than a few τ, the DDS twin) are not generated: :data:`CLI_TEMPLATES`
@@ -471,6 +471,7 @@ def run_in_process(kind: str, index: int, argv: Sequence[str], cwd: Path) -> Out
 def run_subprocess(kind: str, index: int, argv: Sequence[str], cwd: Path, env: dict[str, str]) -> Outcome:
     """Run ``lce-car ARGV`` as a child process; kill it after :data:`TIME_LIMIT_S`."""
     started = time.perf_counter()
+    parent_peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
     command = ["-c", _PARAMS_SCRIPT, *argv[1:]] if tuple(argv[:1]) == (PARAMS_CHECK,) else \
         ["-m", "lce_car_ros.cli.main", *argv]
     child = subprocess.Popen(
@@ -482,8 +483,14 @@ def run_subprocess(kind: str, index: int, argv: Sequence[str], cwd: Path, env: d
     reader.start()
     timer = threading.Timer(TIME_LIMIT_S, child.kill)
     timer.start()
+    sampled_mb = 0.0
     try:
-        _, status, usage = os.wait4(child.pid, 0)
+        while True:
+            pid, status, usage = os.wait4(child.pid, os.WNOHANG)
+            if pid:
+                break
+            sampled_mb = max(sampled_mb, _high_water_mb(child.pid))
+            time.sleep(0.005)
     finally:
         timer.cancel()
     child.returncode = os.waitstatus_to_exitcode(status)
@@ -491,6 +498,12 @@ def run_subprocess(kind: str, index: int, argv: Sequence[str], cwd: Path, env: d
     seconds = time.perf_counter() - started
     stderr = b"".join(chunks).decode("utf-8", "replace")
     peak_mb = usage.ru_maxrss / 1e3  # kB on Linux
+    if peak_mb <= parent_peak_mb:
+        # Linux carries the spawning process's high-water mark into the child's ru_maxrss (exec
+        # records the old address space's, which vfork shares with this process): a pytest process
+        # grown to 751 MB by earlier tests made every child read 751 MB. Then ru_maxrss says only that
+        # the child stayed below this process's peak, and its own VmHWM, sampled, is the figure.
+        peak_mb = sampled_mb
     code = child.returncode if child.returncode >= 0 else None
     problem = _problem(code, seconds, 0.0, stderr)
     if not problem and peak_mb > MEMORY_LIMIT_MB + 250:  # the child's whole RSS: interpreter and imports included
@@ -498,6 +511,18 @@ def run_subprocess(kind: str, index: int, argv: Sequence[str], cwd: Path, env: d
     if problem and stderr.strip():
         problem += f"; stderr: {stderr.strip().splitlines()[-1][:200]}"
     return Outcome(kind, index, tuple(argv), code, seconds, peak_mb, problem)
+
+
+def _high_water_mb(pid: int) -> float:
+    """The peak resident memory of process ``pid``'s own address space (VmHWM), MB; 0 once it is gone."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1e3
+    except (OSError, ValueError):
+        pass
+    return 0.0
 
 
 def child_env() -> dict[str, str]:

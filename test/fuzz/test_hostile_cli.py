@@ -50,7 +50,7 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_issue_repros_are_one_line_exit_2(argv: list[str], fragment: str) -> None:
     started = time.perf_counter()
     code, out, err = _cli(*argv)
-    assert time.perf_counter() - started < 5.0
+    assert time.perf_counter() - started < 15.0  # a hang bound
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and fragment in err and len(err) < 400
 
@@ -89,11 +89,13 @@ def test_unwritable_or_odd_paths_are_one_line(argv: list[str], bag: Path, tmp_pa
               .replace("{deep}", str(deep)).replace("{deepbag}", str(deep_bag)) for a in argv]
     before = sorted(os.listdir(tmp_path))
     code, _, err = _cli(*filled)
-    if "{deepbag}" in argv:  # before: RecursionError out of json.loads; now the text is kept as text
+    # {deepbag}: once a RecursionError out of json.loads. `bag info` shows such a bag; what needs the run's
+    # plan (analyze) refuses a malformed lce_car_ros.run in one line, its text cut (issue 20 item 10)
+    if argv[:2] == ["bag", "info"]:
         assert code == 0, err
         return
     assert code == 2, err
-    assert err.count("\n") == 1 and "Traceback" not in err and "x" * 100 not in err
+    assert err.count("\n") == 1 and "Traceback" not in err and "x" * 100 not in err and "[" * 100 not in err
     assert in_the_way.read_text() == "a file where a directory should be\n"
     assert sorted(os.listdir(tmp_path)) == before
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-PACKAGES = ("simulation_interfaces", "tf2_msgs", "visualization_msgs")
+PACKAGES = ("simulation_interfaces", "tf2_msgs")  # visualization_msgs: its wheel (requirements.lock)
 
 
 def missing_interfaces(prefix: Path) -> list[str]:

@@ -11,9 +11,31 @@ from pathlib import Path
 import pytest
 
 # The RIHS01 type hashes of the upstream Jazzy definitions (ros2/geometry2 tf2_msgs 0.36.4,
-# ros-simulation/simulation_interfaces jazzy 1.5.1), computed by rosidl from their sources: the
+# ros-simulation/simulation_interfaces jazzy 1.5.1, commit a3c60ff), computed by rosidl from their sources: the
 # types built here must be the same types, so that ROS 2 tools and simulators interoperate.
 UPSTREAM_HASHES = {
+    "simulation_interfaces/msg/Bounds":
+        "RIHS01_e8624fe51f0f5548197542697d924c5699ac7198f1e4c68e50c3ca2af73f5b3f",
+    "simulation_interfaces/msg/EntityCategory":
+        "RIHS01_43bdf7933fddf75f6970f7a8fe7078524355d821d390b3954bb46ac36c03dfe1",
+    "simulation_interfaces/msg/EntityFilters":
+        "RIHS01_8e7b12e8ea062f14c55de4877221fe1b7cd9749665a7ad8a4ab855fc4b148303",
+    "simulation_interfaces/msg/EntityInfo":
+        "RIHS01_3b9a2e7fa00f9a59d325b6e47904044c421561a385682027c7fc06c359806319",
+    "simulation_interfaces/msg/EntityState":
+        "RIHS01_2e0464a85eb80a939025075d6c20761eca6a4cb9d6baf2c0ba373467c8b598d0",
+    "simulation_interfaces/msg/TagsFilter":
+        "RIHS01_5c3efc51e8ed04c266c09cb4691ec95b964cd410558e01d8c83646b038826b45",
+    "simulation_interfaces/srv/GetEntities":
+        "RIHS01_cb90004c48cd50f37732fb008e22c34c261dd680a723bf0f85d8437ea4498bf7",
+    "simulation_interfaces/srv/GetEntitiesStates":
+        "RIHS01_0a76170d0c1c90e1eaf805cfab78ea801d1f82df309a28c1f0fae4b570f19754",
+    "simulation_interfaces/srv/GetEntityInfo":
+        "RIHS01_953b7ab6bfc35063f5c9a72463c6ce489baa10249a7fa510926d342a34b0d29e",
+    "simulation_interfaces/srv/GetEntityState":
+        "RIHS01_749c91f2a2353d98367b64f2995a0f5842ce92a08ec1ffb3e185540a91557fb5",
+    "simulation_interfaces/srv/SetEntityState":
+        "RIHS01_ca210e7d2b66629ae133c8e1edf5246e618106d75c78ed0556c0e7a33c59ee5e",
     "simulation_interfaces/action/SimulateSteps":
         "RIHS01_f0837c898e1219cd73bf4c041feab41e8c533e8e1057e982744dba7b093467eb",
     "simulation_interfaces/msg/Result":

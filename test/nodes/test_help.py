@@ -12,7 +12,9 @@ import pytest
 
 PACKAGE = "lce_car_ros"
 ROOT = Path(__file__).resolve().parents[2]
-EXECUTABLES = ("sim", "light_source", "lce_engine", "vehicle_odometry", "recorder", "validator")
+EXECUTABLES = (
+    "sim", "light_source", "lce_engine", "vehicle_odometry", "recorder", "validator", "tracker", "stand_in_car",
+)
 
 
 def _run(cmd: list[str], tmp_path: Path) -> subprocess.CompletedProcess[str]:
@@ -47,7 +49,7 @@ def test_help_of_the_console_script(tmp_path: Path) -> None:
     assert proc.returncode == 0 and proc.stdout.startswith("usage: lce-car "), proc.stdout[:200]
 
 
-@pytest.mark.parametrize("name", ["light_source", "lce_engine", "vehicle_odometry", "recorder", "validator"])
+@pytest.mark.parametrize("name", [n for n in EXECUTABLES if n != "sim"])
 def test_a_node_refuses_a_stray_word_naming_itself(name: str, tmp_path: Path) -> None:
     proc = _run([str(_installed(name)), "--bogus", "--ros-args", "-p", "x:=1"], tmp_path)
     lines = proc.stderr.strip().splitlines()

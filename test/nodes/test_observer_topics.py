@@ -128,3 +128,68 @@ def test_a_node_started_with_a_bad_observer_mode_exits_with_one_line(ros_domain:
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "observer_topics" in lines[0] and "sometimes" in lines[0], proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_frames_joints_odom_and_wrench_as_robot_state_publisher_users_expect(ros_domain: int) -> None:
+    """/tf_static: the fixed wheel → tube_i once, transient local (a subscriber that comes late
+    still gets it); /tf: only the moving joints; /joint_states: every movable joint of the URDF;
+    /odom: 0 where the car starts (REP 105); the wrench about the axle (+y)."""
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    from lce_car_ros.scene.frames import REAR_WHEEL, WHEEL, static_transforms, tube_frame
+
+    assert topics.TF is not None and topics.TF_STATIC is not None
+    assert (topics.TF_STATIC.transient_local, topics.TF_STATIC.reliable, topics.TF_STATIC.depth) == (True, True, 1)
+    watched = {"/tf_static": topics.TF_STATIC, "/tf": topics.TF, "/joint_states": topics.JOINT_STATES,
+               "/odom": topics.ODOMETRY, "/lce_car/wrench": topics.WRENCH}
+    received: dict[str, list[Any]] = {name: [] for name in watched}
+    state: dict[str, Any] = {}
+
+    def hook(nodes: Any, result: TwinResult) -> None:
+        if "subs" not in state and len(result.wheel_steps) >= 60:
+            node = nodes[Node.LIGHT_SOURCE]
+            state["subs"] = [node.create_subscription(t.message_class, name,
+                                                      lambda msg, name=name: received[name].append(msg), t.qos())
+                             for name, t in watched.items()]
+
+    p = Parameters()
+    result = run_twin(SimConfig(p, duration=6.0, exchange_dt=DT), during=hook)
+    period_s = DT * p.time_scale
+    # /tf_static: sent at the first wheel step, long before the subscription, and still received, once
+    (static,) = received["/tf_static"]
+    want = static_transforms(p)
+    assert [(t.header.frame_id, t.child_frame_id) for t in static.transforms] == \
+        [(WHEEL, tube_frame(i)) for i in range(p.tube_count)]
+    for got, tf in zip(static.transforms, want, strict=True):
+        assert (got.transform.translation.x, got.transform.translation.y, got.transform.translation.z) == \
+            tf.translation
+        assert (got.transform.rotation.y, got.transform.rotation.w) == (tf.rotation.y, tf.rotation.w)
+    assert received["/tf"] and all({t.child_frame_id for t in m.transforms} == {"base_link", WHEEL, REAR_WHEEL}
+                                   for m in received["/tf"])
+    theta0 = result.wheel_steps[0][6]
+    assert theta0 == p.initial_angle
+    radius_m = p.wheel_radius * p.length_scale
+    joints: list[JointState] = received["/joint_states"]
+    odoms: list[Odometry] = received["/odom"]
+    assert len(joints) >= 50 and len(odoms) >= 50
+    for joint in joints:
+        step = result.wheel_steps[_exchange_of(joint, period_s)]
+        assert list(joint.name) == [WHEEL, REAR_WHEEL]
+        assert list(joint.position) == [step[6], step[6]] and list(joint.velocity) == [step[7], step[7]]
+        assert list(joint.effort) == [step[14], 0.0]
+    for odom in odoms:
+        step = result.wheel_steps[_exchange_of(odom, period_s)]
+        assert odom.pose.pose.position.x == radius_m * (step[6] - theta0)
+    assert min(o.pose.pose.position.x for o in odoms) > 0.0  # it moved forward from 0
+    wrenches: list[WrenchStamped] = received["/lce_car/wrench"]
+    assert len(wrenches) >= 50
+    effort = {_exchange_of(j, period_s): j.effort[0] for j in joints}
+    for wrench in wrenches:
+        w = wrench.wrench
+        assert (w.torque.x, w.torque.z, w.force.x, w.force.y, w.force.z) == (0.0,) * 5
+        k = _exchange_of(wrench, period_s)
+        if k in effort:  # M_F at t_k: the engine's law k from its start, the wheel's from law k − 1's end
+            assert w.torque.y == pytest.approx(effort[k], rel=1e-9, abs=1e-15)
+    assert any(w.wrench.torque.y != 0.0 for w in wrenches)

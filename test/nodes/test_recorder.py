@@ -212,8 +212,9 @@ def test_scene_every_k_records_tf_and_markers_every_kth_exchange(ros_domain, tmp
     b = read_bag(tmp_path / "k4")
     dt_ns = 0.05 * Parameters().time_scale * 1e9
     assert len(result.wheel_steps) == 61
-    for name in ("/tf", "/lce_car/markers"):
-        assert [round(m.log_time / dt_ns) for m in b.by_topic(name)] == list(range(0, 61, 4)), name
+    assert [round(m.log_time / dt_ns) for m in b.by_topic("/tf")] == list(range(0, 61, 4))
+    # the markers of the last scene exchange once more at the end, with the final label
+    assert [round(m.log_time / dt_ns) for m in b.by_topic("/lce_car/markers")] == [*range(0, 61, 4), 60]
     assert len(b.by_topic("/robot_description")) == 1
     assert json.loads(b.custom_data[recorder.SCENE_KEY]) == {"every": 4, "source": "recorder"}
 
@@ -229,11 +230,15 @@ sim.run_twin(sim.SimConfig(parameters=Parameters(), duration=float(sys.argv[2]),
 
 
 def test_the_twin_is_recorded_message_for_message(ros_domain, tmp_path: Path):
+    from visualization_msgs.msg import MarkerArray
+
     from lce_car_ros.analysis.bag_series import load_run
     from lce_car_ros.analysis.validation import validate
     from lce_car_ros.core.coupling import physical_fields
     from lce_car_ros.core.schema import Parameters
     from lce_car_ros.nodes import sim
+    from lce_car_ros.scene.live import RUNNING
+    from lce_car_ros.scene.outcome import run_label
 
     result = sim.run_twin(sim.SimConfig(parameters=Parameters(), duration=3.0, bag=tmp_path / "twin", quiet=True))
     b = read_bag(tmp_path / "twin")
@@ -250,14 +255,27 @@ def test_the_twin_is_recorded_message_for_message(ros_domain, tmp_path: Path):
     assert counts["/diagnostics"] >= 1
     assert set(counts) == {t.name for t in TOPICS} | {t.name for t in SCENE_TOPICS}
     scene = len(range(0, steps, recorder.DEFAULT_SCENE_EVERY))  # k = 0, every, 2 every, ...
-    assert counts["/tf"] == counts["/lce_car/markers"] == scene and counts["/robot_description"] == 1
+    # the markers once more at the end: the last scene exchange with the run's final label
+    assert counts["/tf"] == scene and counts["/lce_car/markers"] == scene + 1 and counts["/robot_description"] == 1
+    assert counts["/tf_static"] == 1  # the fixed joints once (transient-local); /tf carries the moving ones
     run = load_run(tmp_path / "twin")
+    marker_arrays = [deserialize_message(m.data, MarkerArray) for m in b.by_topic("/lce_car/markers")]
+    labels = [next(mk.text for mk in a.markers if mk.ns == "label") for a in marker_arrays]
+    assert all(f"pattern: {RUNNING}" in text and "(so far)" in text for text in labels[:-1])
+    assert b.by_topic("/lce_car/markers")[-1].log_time == b.by_topic("/lce_car/markers")[-2].log_time
+    # the last scene exchange is the last exchange (60 = 15 x 4): the label is `lce-car analyze`'s
+    # answer from the bag's final state, to the digit
+    answer = run_label(run)
+    assert answer.pattern != RUNNING and answer.mean_note == "", answer
+    assert labels[-1].endswith(f"   v̄ = {answer.mean_speed:.4g} L_i/τ   pattern: {answer.pattern}"), labels[-1]
     recorded = {int(v[0]): tuple(v) for v in (list(deserialize_message(m.data, t.message_class).data)
                 for t in TOPICS if t.name == "/lce_car/wheel_step" for m in b.by_topic(t.name))}
     # repr: M_F is NaN at k = 0, and NaN != NaN
     assert {k: repr(physical_fields(v)) for k, v in recorded.items()} == \
         {k: repr(physical_fields(v)) for k, v in result.wheel_steps.items()}
-    assert validate(run).passed
+    report = validate(run)  # 3 τ hold no whole cycle: every data check passes, the invariants cannot (no MATCH)
+    assert [c.name for c in report.checks if not c.passed and c.group != "invariants"] == []
+    assert not report.passed and next(c for c in report.checks if c.name == "pattern").value == "undetermined"
     custom = json.loads(b.custom_data[recorder.RUN_KEY])
     assert custom["duration"] == 3.0 and custom["exchange_dt"] == 0.05
 
@@ -280,13 +298,13 @@ def test_sigterm_of_a_recording_twin_gives_a_complete_bag(ros_domain, tmp_path: 
     from lce_car_ros.cli.main import main as cli
 
     bag = tmp_path / "twin"
-    child = _twin_child(bag)
+    child = _twin_child(bag, exchanges_on_disk=400)  # 20 τ: a cycle for the invariants to compare
     child.send_signal(signal.SIGTERM)
     assert child.wait(timeout=30) == 0
     b = read_bag(bag)  # complete and indexed, metadata.yaml included
     assert (bag / "metadata.yaml").exists() and b.scan.complete
     counts = b.scan.topic_counts()
-    assert counts["/lce_car/wheel_step"] >= 120
+    assert counts["/lce_car/wheel_step"] >= 400
     assert cli(["validate", str(bag), "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert not report["coverage"]["complete"] and report["coverage"]["fraction"] < 1.0
@@ -297,7 +315,7 @@ def test_sigkill_of_a_recording_twin_then_repair_then_validate(ros_domain, tmp_p
 
     bag = tmp_path / "twin"
     mcap = bag / "twin_0.mcap"
-    child = _twin_child(bag)
+    child = _twin_child(bag, exchanges_on_disk=400)  # 20 τ: a cycle for the invariants to compare
     try:
         on_disk = scan(mcap).topic_counts()["/lce_car/wheel_step"]
         time.sleep(1.2)
@@ -361,8 +379,8 @@ def test_a_live_parameter_change_is_recorded_and_rebuilt(ros_domain, tmp_path: P
         request.parameters = [Parameter("damping", value=0.05).to_parameter_msg()]
         state["client"], state["future"] = client, client.call_async(request)
 
-    result = sim.run_twin(sim.SimConfig(parameters=Parameters(), duration=4.0, bag=tmp_path / "c", quiet=True),
-                          during=hook)
+    result = sim.run_twin(sim.SimConfig(parameters=Parameters(), duration=20.0, bag=tmp_path / "c", quiet=True),
+                          during=hook)  # 20 τ: a cycle for the invariants to compare
     changed = [r for r in result.records if r.revision > 1]
     assert len(changed) == 1
     run = load_run(tmp_path / "c")

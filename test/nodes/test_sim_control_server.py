@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -19,6 +20,7 @@ try:
     from simulation_interfaces.srv import ResetSimulation, SetSimulationState
 
     from lce_car_ros.nodes.sim_control import FEATURES, SimulationControl, TwinState
+    from lce_car_ros.nodes.sim_control import OK as OK_OUTCOME
 
     STOPPED, PLAYING, PAUSED = (SimulationState.STATE_STOPPED, SimulationState.STATE_PLAYING,
                                 SimulationState.STATE_PAUSED)
@@ -154,6 +156,158 @@ def test_nothing_else_changes_the_twin_while_steps_run() -> None:
     finally:
         worker.join()
     assert twin.exchange == 40 and twin.resets == 0 and twin.paused
+
+
+class SlowResetTwin(FakeTwin):
+    """A FakeTwin whose reset takes ``hold`` seconds."""
+
+    def __init__(self, hold: float) -> None:
+        super().__init__()
+        self.hold = hold
+
+    def reset(self) -> None:
+        time.sleep(self.hold)
+        super().reset()
+
+
+def test_a_change_under_way_makes_every_other_change_busy_at_once() -> None:
+    """Never queued behind another change: refused with RESULT_INCORRECT_STATE ("busy: ...") at once."""
+    twin = SlowResetTwin(hold=1.0)
+    control = SimulationControl(twin)
+    worker = threading.Thread(target=control.reset, args=(0,))
+    worker.start()
+    time.sleep(0.2)
+    try:
+        assert control.state() == PLAYING  # queries are answered meanwhile
+        started = time.monotonic()
+        for outcome in (control.reset(0), control.set_state(PAUSED), control.step(1), control.begin_steps(3)):
+            assert outcome.code == Result.RESULT_INCORRECT_STATE and outcome.message.startswith("busy: a reset")
+        assert time.monotonic() - started < 0.5 < twin.hold  # answered, not waited (a hang bound, 0.5 s)
+    finally:
+        worker.join()
+    assert twin.resets == 1
+    assert control.set_state(PAUSED).code == Result.RESULT_OK  # free again
+
+
+class EntityTwin(FakeTwin):
+    """A FakeTwin that is an EntitySource: the car at x = 0.4 m, 0.05 m/s."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.started = True
+
+    def entity(self) -> Any:
+        from lce_car_ros.nodes.sim_control import EntitySnapshot
+
+        return EntitySnapshot(1.25, 0.4, 0.05, -0.01, 0.2, 7.0, 1.0) if self.started else None
+
+    def place(self, x_m: float, v_m_s: float) -> None:
+        self._check()
+        self.placed = (x_m, v_m_s)
+
+
+def test_entities_the_car_its_filters_and_refusals() -> None:
+    from geometry_msgs.msg import Vector3
+    from simulation_interfaces.msg import Bounds, EntityCategory, EntityFilters, TagsFilter
+
+    twin = EntityTwin()
+    control = SimulationControl(twin)
+    assert control.filter_entities(EntityFilters())[0].code == Result.RESULT_FEATURE_UNSUPPORTED  # not served
+    assert SimulatorFeatures.ENTITY_STATE_GETTING not in control.features().features
+    control.entities = twin
+    assert {SimulatorFeatures.ENTITY_STATE_GETTING, SimulatorFeatures.ENTITY_INFO_GETTING,
+            SimulatorFeatures.ENTITY_CATEGORIES} <= set(control.features().features)
+    assert SimulatorFeatures.ENTITY_STATE_SETTING in control.features().features
+    ok, names = control.filter_entities(EntityFilters())
+    assert (ok.code, names) == (Result.RESULT_OK, ["lce_car"])
+    assert control.filter_entities(EntityFilters(filter="car$"))[1] == ["lce_car"]
+    assert control.filter_entities(EntityFilters(filter="^car"))[1] == []
+    static = EntityCategory(category=EntityCategory.CATEGORY_STATIC_OBJECT)
+    assert control.filter_entities(EntityFilters(categories=[static]))[1] == []
+    assert control.filter_entities(EntityFilters(tags=TagsFilter(tags=["x"])))[0].code == \
+        Result.RESULT_FEATURE_UNSUPPORTED
+    hull = Bounds(type=Bounds.TYPE_CONVEX_HULL, points=[Vector3(), Vector3(x=1.0), Vector3(y=1.0)])
+    assert control.filter_entities(EntityFilters(bounds=hull))[0].code == Result.RESULT_FEATURE_UNSUPPORTED
+    sphere = Bounds(type=Bounds.TYPE_SPHERE, points=[Vector3(x=0.7), Vector3(x=0.1)])  # 0.3 from the car: 0.1 + 0.2
+    assert control.filter_entities(EntityFilters(bounds=sphere))[1] == ["lce_car"]
+    sphere.points[0].x = 0.71
+    assert control.filter_entities(EntityFilters(bounds=sphere))[1] == []
+    negative = Bounds(type=Bounds.TYPE_SPHERE, points=[Vector3(), Vector3(x=-1.0)])
+    assert control.filter_entities(EntityFilters(bounds=negative))[0].code == Result.RESULT_OPERATION_FAILED
+    assert control.filter_entities(EntityFilters(filter="[a-"))[0].code == Result.RESULT_OPERATION_FAILED
+
+    ok, info = control.entity_info("lce_car")
+    assert ok.code == Result.RESULT_OK and info.category.category == EntityCategory.CATEGORY_ROBOT
+    assert control.entity_info("other")[0].code == Result.RESULT_NOT_FOUND
+    ok, state = control.entity_state("lce_car")
+    assert ok.code == Result.RESULT_OK and state.header.frame_id == "odom"
+    assert (state.header.stamp.sec, state.header.stamp.nanosec) == (1, 250_000_000)
+    assert (state.pose.position.x, state.twist.linear.x, state.acceleration.linear.x) == (0.4, 0.05, -0.01)
+    assert state.pose.orientation.w == 1.0 and state.twist.angular.y == 0.0
+    assert control.entity_state("other")[0].code == Result.RESULT_NOT_FOUND
+    twin.started = False
+    assert control.entity_state("lce_car")[0].code == Result.RESULT_OPERATION_FAILED
+
+
+def test_set_entity_state_places_the_car_along_x_and_refuses_the_rest() -> None:
+    from simulation_interfaces.msg import EntityState
+    from simulation_interfaces.srv import SetEntityState
+
+    twin = EntityTwin()
+    control = SimulationControl(twin)
+    assert control.set_entity_state("lce_car", EntityState()).code == Result.RESULT_FEATURE_UNSUPPORTED  # not served
+    control.entities = twin
+
+    def state(frame: str = "odom", **parts: float) -> Any:
+        s = EntityState()
+        s.header.frame_id = frame
+        for path, value in parts.items():
+            obj = s
+            *head, last = path.split("__")
+            for name in head:
+                obj = getattr(obj, name)
+            setattr(obj, last, value)
+        return s
+
+    assert control.set_entity_state("lce_car", state(pose__position__x=0.1, twist__linear__x=0.3)) == OK_OUTCOME
+    assert twin.placed == (0.1, 0.3)
+    assert control.set_entity_state("lce_car", state("", twist__linear__x=-0.2)) == OK_OUTCOME  # "" is the world
+    assert twin.placed == (0.0, -0.2)
+    assert control.set_entity_state("lce_car", state(pose__orientation__w=-1.0)) == OK_OUTCOME  # the same rotation
+    del twin.placed
+    invalid = SetEntityState.Response.INVALID_POSE
+    refusals = {
+        "other": (Result.RESULT_NOT_FOUND, "'lce_car'"),
+        "map": (Result.RESULT_OPERATION_FAILED, "header.frame_id 'map'"),
+        "pose__position__y": (invalid, "pose.position.y = 0.5"),
+        "pose__position__z": (invalid, "pose.position.z = 0.5"),
+        "pose__orientation__z": (invalid, "allowed: the identity"),
+        "twist__linear__y": (Result.RESULT_OPERATION_FAILED, "twist.linear.y = 0.5"),
+        "twist__angular__y": (Result.RESULT_OPERATION_FAILED, "twist.angular.y = 0.5"),
+    }
+    for what, (code, words) in refusals.items():
+        if what == "other":
+            outcome = control.set_entity_state("other", state())
+        elif what == "map":
+            outcome = control.set_entity_state("lce_car", state("map"))
+        else:
+            outcome = control.set_entity_state("lce_car", state(**{what: 0.5}))
+        assert (outcome.code, words in outcome.message) == (code, True), (what, outcome)
+    for what in ("pose__position__x", "twist__linear__x", "acceleration__linear__x"):
+        for bad in (math.nan, math.inf):
+            outcome = control.set_entity_state("lce_car", state(**{what: bad}))
+            code = invalid if what.startswith("pose") else Result.RESULT_OPERATION_FAILED
+            assert outcome.code == code and "allowed: a finite number" in outcome.message, (what, outcome)
+    assert not hasattr(twin, "placed")  # none of them reached the twin
+    twin.refuse = "initial_angular_velocity out of range"
+    refused = control.set_entity_state("lce_car", state(twist__linear__x=1e9))
+    assert (refused.code, refused.message) == (Result.RESULT_OPERATION_FAILED, "initial_angular_velocity out of range")
+    twin.refuse = None
+    # one change at a time: a set while steps run is busy, and a set frees the twin again
+    assert control.set_state(PAUSED) == OK_OUTCOME and control.begin_steps(1) == OK_OUTCOME
+    assert control.set_entity_state("lce_car", state()).message.startswith("busy")
+    control.end_steps()
+    assert control.set_entity_state("lce_car", state()) == OK_OUTCOME and control.set_state(PLAYING) == OK_OUTCOME
 
 
 # --- over DDS -------------------------------------------------------------------------------

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import re
 import signal
@@ -192,7 +193,9 @@ def test_features_state_pause_and_exact_steps(probe: Probe, mode: tuple[str, ...
             SimulatorFeatures.SIMULATION_RESET, SimulatorFeatures.SIMULATION_STATE_GETTING,
             SimulatorFeatures.SIMULATION_STATE_SETTING, SimulatorFeatures.SIMULATION_STATE_PAUSE,
             SimulatorFeatures.STEP_SIMULATION_SINGLE, SimulatorFeatures.STEP_SIMULATION_MULTIPLE,
-            SimulatorFeatures.STEP_SIMULATION_ACTION}
+            SimulatorFeatures.STEP_SIMULATION_ACTION, SimulatorFeatures.ENTITY_CATEGORIES,
+            SimulatorFeatures.ENTITY_STATE_GETTING, SimulatorFeatures.ENTITY_STATE_SETTING,
+            SimulatorFeatures.ENTITY_INFO_GETTING}
         probe.wait_playing()
         assert probe.step(3).result == Result.RESULT_OPERATION_FAILED  # the standard: pause first
         # one state, two views: SetSimulationState sets `paused`, and `paused` sets the state
@@ -259,13 +262,19 @@ def test_features_state_pause_and_exact_steps(probe: Probe, mode: tuple[str, ...
         stop_sim(proc)
 
 
-@pytest.mark.parametrize("mode", MODES)
-def test_reset_restores_start_state_and_parameters_bit_exact_and_the_bag_marks_it(
-        probe: Probe, mode: tuple[str, ...], tmp_path: Path) -> None:
+def _wheel_steps_seen(probe: Probe) -> list[tuple[float, ...]]:
+    """Every /lce_car/wheel_step array the probe receives from now on, in arrival order."""
     steps: list[tuple[float, ...]] = []
     wheel = topics.WHEEL_STEP
     probe.node.create_subscription(Float64MultiArray, wheel.ros_name, lambda m: steps.append(tuple(m.data)),
                                    wheel.qos())
+    return steps
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_reset_restores_start_state_and_parameters_bit_exact_and_the_bag_marks_it(
+        probe: Probe, mode: tuple[str, ...], tmp_path: Path) -> None:
+    steps = _wheel_steps_seen(probe)
     proc = start_sim("--rtf", "5", "--json", "--bag", str(tmp_path / "bag"), *mode)
     summary: dict[str, Any] = {}
     try:
@@ -279,7 +288,8 @@ def test_reset_restores_start_state_and_parameters_bit_exact_and_the_bag_marks_i
         assert probe.state() == SimulationState.STATE_PLAYING  # a reset keeps playing or paused
         assert probe.param("lce_engine", "gravity").double_value == Parameters().gravity
         assert probe.param("vehicle_odometry", "rolling_resistance").double_value == Parameters().rolling_resistance
-        probe.settle(lambda: len(steps) - _last_start(steps) > 120)
+        # long enough for the validator to find the pattern (an undetermined invariant fails its check)
+        probe.settle(lambda: len(steps) - _last_start(steps) > 2000, timeout_s=60.0)
         assert probe.set_state(SimulationState.STATE_PAUSED).result == Result.RESULT_OK
         probe.spin(0.3)
     finally:
@@ -302,18 +312,23 @@ def test_reset_restores_start_state_and_parameters_bit_exact_and_the_bag_marks_i
     assert sorted(n for n, _, _ in marks) == ["/lce_engine", "/light_source", "/vehicle_odometry"]
     assert all(number == 1 and record is not None and record.exchange == 0 for _, number, record in marks)
     assert RESET_KEY == "lce_car.reset"
-    recorded = [int(deserialize_message(m.data, Float64MultiArray).data[0]) for m in bag.by_topic(wheel.name)]
+    recorded = [int(deserialize_message(m.data, Float64MultiArray).data[0])
+                for m in bag.by_topic(topics.WHEEL_STEP.name)]
     assert recorded.count(0) == 2  # two segments, each from exchange 0 ...
     second = len(recorded) - recorded[::-1].index(0) - 1
-    assert recorded[second:] == list(range(len(segment)))  # ... the second as complete as the probe's
+    # ... the second complete from 0, and at least as long as the probe's (under load the probe's
+    # subscription may still have exchanges in flight when the sim stops; the recorder has them)
+    assert recorded[second:] == list(range(len(recorded) - second))
+    assert len(recorded) - second >= len(segment)
     # the analysis rebuilds the segment after the reset, from its start parameters, and it validates
     from lce_car_ros.analysis.bag_series import load_run
     from lce_car_ros.analysis.validation import validate
 
     rebuilt = load_run(tmp_path / "bag")
     assert rebuilt.resets == 1 and rebuilt.changes == () and rebuilt.parameters == Parameters()
-    assert rebuilt.coverage.exchanges == len(segment) and rebuilt.foreign.clean
-    assert validate(rebuilt).passed
+    assert rebuilt.coverage.exchanges == len(recorded) - second and rebuilt.foreign.clean  # the bag's, >= the probe's
+    outcome = validate(rebuilt)
+    assert outcome.passed, [c for c in outcome.checks if not c.passed]
 
 
 def _last_start(steps: list[tuple[float, ...]]) -> int:
@@ -415,3 +430,209 @@ def test_sims_monitor_summarises_the_segment_after_a_reset(ros_domain: int, keep
     n = round(duration / dt)
     last = sorted(result.wheel_steps)[-1]
     assert last == n and bits(result.wheel_steps[n]) == bits(run.wheel_steps[n].data)
+
+
+def test_a_storm_of_control_calls_is_answered_every_one(probe: Probe, tmp_path: Path) -> None:
+    """200 random pause, play, step (1 to 50) and reset calls in 8 s, not waiting for answers, to a
+    recording twin (issue 20: 85 of 201 went unanswered): every one is answered, done or refused
+    with a code (busy is RESULT_INCORRECT_STATE). The 1 s goal per answer is measured by
+    benchmarks/bench_control_storm.py; here only a hang is bounded."""
+    from benchmarks.bench_control_storm import storm, summary
+
+    sim = Sim("--rtf", "5", "--bag", str(tmp_path / "bag"))
+    try:
+        probe.wait_playing()
+        calls = storm(calls=200, seconds=8.0, wait_s=30.0)
+        print(summary(calls))
+        assert [c for c in calls if c.answered is None] == []
+        allowed = {Result.RESULT_OK, Result.RESULT_INCORRECT_STATE, Result.RESULT_OPERATION_FAILED,
+                   SetSimulationState.Response.ALREADY_IN_TARGET_STATE}
+        assert {c.code for c in calls} <= allowed, {(c.kind, c.code, c.message) for c in calls if c.code not in allowed}
+        refused = [c for c in calls if c.code == Result.RESULT_OPERATION_FAILED]
+        assert all(c.kind == "step" and "not paused" in c.message for c in refused), refused
+        busy = [c for c in calls if c.code == Result.RESULT_INCORRECT_STATE]
+        assert all(c.message.startswith("busy: ") for c in busy), busy
+        for kind in ("pause", "play", "step", "reset"):
+            assert any(c.kind == kind and c.code == Result.RESULT_OK for c in calls), kind
+        # the twin still answers and still runs
+        assert probe.set_state(SimulationState.STATE_PLAYING).result in (
+            Result.RESULT_OK, SetSimulationState.Response.ALREADY_IN_TARGET_STATE)
+    finally:
+        sim.stop()
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+
+
+def test_use_sim_time_false_at_run_time_is_refused(probe: Probe) -> None:
+    sim = Sim("--rtf", "5", "--no-record")
+    try:
+        probe.wait_playing()
+        request = SetParameters.Request(parameters=[ros_parameter("use_sim_time", False).to_parameter_msg()])
+        result = probe.call(SetParameters, "/vehicle_odometry/set_parameters", request).results[0]
+        assert not result.successful
+        assert result.reason == ("parameter 'use_sim_time': got False; allowed: true (vehicle_odometry publishes "
+                                 "/clock, the twin's sim time)")
+        assert probe.param("vehicle_odometry", "use_sim_time").bool_value is True
+    finally:
+        sim.stop()
+
+
+def test_the_car_is_the_one_entity_listed_described_and_read(probe: Probe) -> None:
+    from geometry_msgs.msg import Vector3
+    from simulation_interfaces.msg import Bounds, EntityCategory, EntityFilters, TagsFilter
+    from simulation_interfaces.srv import (
+        GetEntities,
+        GetEntitiesStates,
+        GetEntityInfo,
+        GetEntityState,
+        SetEntityState,
+    )
+
+    sim = Sim("--rtf", "5", "--no-record")
+    try:
+        probe.wait_playing()
+        features = set(probe.call(GetSimulatorFeatures, "/sim_control/get_simulator_features",
+                                  GetSimulatorFeatures.Request()).features.features)
+        assert {SimulatorFeatures.ENTITY_STATE_GETTING, SimulatorFeatures.ENTITY_INFO_GETTING,
+                SimulatorFeatures.ENTITY_CATEGORIES, SimulatorFeatures.ENTITY_STATE_SETTING} <= features
+        assert SimulatorFeatures.ENTITY_TAGS not in features
+
+        def entities(**filters: Any) -> Any:
+            return probe.call(GetEntities, "/sim_control/get_entities",
+                              GetEntities.Request(filters=EntityFilters(**filters)))
+
+        listed = entities()
+        assert (listed.result.result, list(listed.entities)) == (Result.RESULT_OK, ["lce_car"])
+        assert list(entities(filter="^lce_").entities) == ["lce_car"]
+        assert list(entities(filter="^gz").entities) == []
+        robot = EntityCategory(category=EntityCategory.CATEGORY_ROBOT)
+        human = EntityCategory(category=EntityCategory.CATEGORY_HUMAN)
+        assert list(entities(categories=[human]).entities) == []
+        assert list(entities(categories=[human, robot]).entities) == ["lce_car"]
+        assert entities(filter="(").result.result == Result.RESULT_OPERATION_FAILED
+        tagged = entities(tags=TagsFilter(tags=["car"]))
+        assert tagged.result.result == Result.RESULT_FEATURE_UNSUPPORTED
+        assert "ENTITY_TAGS" in tagged.result.error_message
+        box = entities(bounds=Bounds(type=Bounds.TYPE_BOX, points=[Vector3(), Vector3(x=1.0, y=1.0, z=1.0)]))
+        assert box.result.result == Result.RESULT_FEATURE_UNSUPPORTED
+
+        info = probe.call(GetEntityInfo, "/sim_control/get_entity_info", GetEntityInfo.Request(entity="lce_car"))
+        assert info.result.result == Result.RESULT_OK and info.info.category.category == EntityCategory.CATEGORY_ROBOT
+        missing = probe.call(GetEntityInfo, "/sim_control/get_entity_info", GetEntityInfo.Request(entity="robot"))
+        assert missing.result.result == Result.RESULT_NOT_FOUND and "'lce_car'" in missing.result.error_message
+
+        # paused, the state is /odom's at the held step, in odom, and it does not move
+        assert probe.set_state(SimulationState.STATE_PAUSED).result == Result.RESULT_OK
+        odoms: list[Odometry] = []
+        probe.node.create_subscription(Odometry, "/odom", odoms.append, QoSProfile(depth=100))
+        probe.spin(0.3)
+        assert probe.step(4).result == Result.RESULT_OK
+        probe.settle(lambda: bool(odoms))
+        probe.spin(0.3)
+        got = probe.call(GetEntityState, "/sim_control/get_entity_state", GetEntityState.Request(entity="lce_car"))
+        assert got.result.result == Result.RESULT_OK and got.state.header.frame_id == "odom"
+        last = odoms[-1]
+        assert got.state.header.stamp == last.header.stamp
+        assert got.state.pose.position.x == last.pose.pose.position.x > 0.0
+        assert got.state.twist.linear.x == last.twist.twist.linear.x
+        assert (got.state.pose.position.y, got.state.pose.position.z, got.state.pose.orientation.w) == (0.0, 0.0, 1.0)
+        assert math.isfinite(got.state.acceleration.linear.x) and got.state.acceleration.angular.y == 0.0
+        again = probe.call(GetEntityState, "/sim_control/get_entity_state", GetEntityState.Request(entity="lce_car"))
+        assert again.state == got.state
+        both = probe.call(GetEntitiesStates, "/sim_control/get_entities_states",
+                          GetEntitiesStates.Request(filters=EntityFilters()))
+        assert list(both.entities) == ["lce_car"] and list(both.states) == [got.state]
+        x = got.state.pose.position.x
+        near = Bounds(type=Bounds.TYPE_SPHERE, points=[Vector3(x=x + 0.05), Vector3(x=0.01)])
+        far = Bounds(type=Bounds.TYPE_SPHERE, points=[Vector3(x=x + 10.0), Vector3(x=0.01)])
+        assert list(entities(bounds=near).entities) == ["lce_car"] and list(entities(bounds=far).entities) == []
+        bad = Bounds(type=Bounds.TYPE_SPHERE, points=[Vector3()])
+        assert entities(bounds=bad).result.result == Result.RESULT_OPERATION_FAILED
+
+        sideways = SetEntityState.Request(entity="lce_car")
+        sideways.state.pose.position.y = 0.1
+        refused = probe.call(SetEntityState, "/sim_control/set_entity_state", sideways)
+        assert refused.result.result == SetEntityState.Response.INVALID_POSE
+        assert "pose.position.y = 0.1" in refused.result.error_message
+        unknown = probe.call(SetEntityState, "/sim_control/set_entity_state", SetEntityState.Request(entity="x"))
+        assert unknown.result.result == Result.RESULT_NOT_FOUND
+        assert probe.call(GetEntityState, "/sim_control/get_entity_state",
+                          GetEntityState.Request(entity="lce_car")).state == got.state  # neither moved the car
+    finally:
+        sim.stop()
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_set_entity_state_starts_a_segment_from_the_placed_wheel_and_the_bag_replays_it(
+        probe: Probe, mode: tuple[str, ...], tmp_path: Path) -> None:
+    from simulation_interfaces.srv import GetEntityState, SetEntityState
+
+    steps = _wheel_steps_seen(probe)
+    proc = start_sim("--rtf", "5", "--json", "--bag", str(tmp_path / "bag"), *mode)
+    p = Parameters()
+    radius_m = p.wheel_radius * p.length_scale
+    try:
+        probe.wait_playing()
+        probe.settle(lambda: len(steps) > 100, timeout_s=60.0)
+        assert probe.set_state(SimulationState.STATE_PAUSED).result == Result.RESULT_OK
+        probe.spin(0.3)
+        here = probe.call(GetEntityState, "/sim_control/get_entity_state", GetEntityState.Request(entity="lce_car"))
+        assert here.state.pose.position.x > 0.0
+        # place the car half a wheel turn from odom's origin (not where it is now), at 0.4 m/s
+        x = radius_m * math.pi
+        request = SetEntityState.Request(entity="lce_car")
+        request.state.header.frame_id = "odom"
+        request.state.pose.position.x = x
+        request.state.twist.linear.x = 0.4
+        request.state.acceleration.linear.x = 5.0  # ignored, as the definition allows
+        placed = probe.call(SetEntityState, "/sim_control/set_entity_state", request)
+        assert placed.result.result == Result.RESULT_OK, placed.result.error_message
+        assert probe.state() == SimulationState.STATE_PAUSED  # a set keeps paused (or playing)
+        probe.spin(0.3)
+        # θ = θ(0) + x / R, taken into [0, 2π) where it leaves initial_angle's range; ω = v / R
+        theta = p.initial_angle + x / radius_m
+        if not -2 * math.pi <= theta <= 2 * math.pi:
+            theta %= 2 * math.pi
+        assert theta == pytest.approx(0.75 * math.pi, abs=1e-12)  # 2.75 π, taken into [0, 2π)
+        omega = 0.4 / radius_m * p.time_scale
+        first = _last_start(steps)
+        assert first > 100 and (steps[first][6], steps[first][7]) == (theta, omega / p.time_scale)
+        now = probe.call(GetEntityState, "/sim_control/get_entity_state", GetEntityState.Request(entity="lce_car"))
+        assert now.state.pose.position.x == 0.0  # odom starts over where the car was placed
+        assert now.state.twist.linear.x == pytest.approx(0.4, rel=1e-12)
+        huge = SetEntityState.Request(entity="lce_car")
+        huge.state.twist.linear.x = 1e6  # ω far outside initial_angular_velocity's range
+        refused = probe.call(SetEntityState, "/sim_control/set_entity_state", huge)
+        assert refused.result.result == Result.RESULT_OPERATION_FAILED
+        assert "initial_angular_velocity" in refused.result.error_message
+        assert probe.set_state(SimulationState.STATE_PLAYING).result == Result.RESULT_OK
+        # long enough for the validator to find the pattern (an undetermined invariant fails its check)
+        probe.settle(lambda: len(steps) - _last_start(steps) > 2000, timeout_s=60.0)
+        assert probe.set_state(SimulationState.STATE_PAUSED).result == Result.RESULT_OK
+        probe.spin(0.3)
+    finally:
+        summary = json.loads(stop_sim(proc))
+    assert summary["resets"] == 1
+    start = p.replace(initial_angle=theta, initial_angular_velocity=omega)
+    segment = steps[_last_start(steps):]
+    assert [int(d[0]) for d in segment] == list(range(len(segment)))
+    run = CoupledRun(start, exchange_dt=0.05)
+    run.run(len(segment) - 1)
+    assert [bits(d) for d in segment] == [bits(run.wheel_steps[k].data) for k in range(len(segment))]
+
+    bag = read_bag(tmp_path / "bag")
+    marks = {}
+    for m in bag.by_topic(topics.PARAMETER_CHANGES.name):
+        msg = deserialize_message(m.data, ParameterEvent)
+        if reset_of_record(msg) == 1:
+            marks[msg.node] = dict(ChangeRecord.from_msg(msg).values)
+    assert sorted(marks) == ["/lce_engine", "/light_source", "/vehicle_odometry"]
+    odometry = marks["/vehicle_odometry"]
+    assert (odometry["initial_angle"], odometry["initial_angular_velocity"]) == (theta, omega)
+    from lce_car_ros.analysis.bag_series import load_run
+    from lce_car_ros.analysis.validation import validate
+
+    rebuilt = load_run(tmp_path / "bag")
+    assert rebuilt.resets == 1 and rebuilt.changes == () and rebuilt.parameters == start
+    assert rebuilt.coverage.exchanges >= len(segment) and rebuilt.foreign.clean
+    outcome = validate(rebuilt)
+    assert outcome.passed, [c for c in outcome.checks if not c.passed]

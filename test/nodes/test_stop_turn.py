@@ -61,7 +61,7 @@ def test_the_stop_handler_ends_a_turn_that_events_keep_going(flooding: Any) -> N
     stop = _Stop()
     stop.turn = Future()  # type: ignore[no-untyped-call]
     lasted = _spin_turn(flooding, stop.turn, 0.3, stop)
-    assert stop.requested and lasted < 1.0, lasted
+    assert stop.requested and lasted < 15.0, lasted  # without the handler the turn never ends
 
 
 def test_a_flag_alone_does_not_end_it(flooding: Any) -> None:

@@ -31,7 +31,7 @@ CHILD = "import sys; from lce_car_ros.nodes.validator import main; sys.exit(main
 
 @pytest.fixture(scope="module")
 def good(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return write_twin_bag(tmp_path_factory.mktemp("v") / "run", exchanges=200)
+    return write_twin_bag(tmp_path_factory.mktemp("v") / "run", exchanges=400)  # 20 τ: a cycle to compare
 
 
 def _validator(*params: str) -> subprocess.Popen[str]:

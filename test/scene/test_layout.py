@@ -92,8 +92,9 @@ def recorded(ros_domain: int, tmp_path: Path) -> Bag:
 def test_layout_panels_are_the_ones_asked_for():
     layout = json.loads(LAYOUT.read_text(encoding="utf-8"))
     kinds = sorted(name.split("!")[0] for name in panels(layout))
-    assert kinds == ["3D", "DiagnosticStatusPanel", "DiagnosticSummary", "Parameters", "Plot", "Plot", "Plot",
-                     "Plot", "RawMessages"]
+    assert kinds == ["3D", "CallService", "CallService", "CallService", "CallService", "DiagnosticStatusPanel",
+                     "DiagnosticSummary", "Parameters", "Plot", "Plot", "Plot", "Plot", "Plot", "RawMessages",
+                     "StateTransitions"]
     assert sorted(layout_leaves(layout["layout"])) == sorted(panels(layout))
     three_d = panels(layout)["3D!lce_car"]
     assert three_d["followTf"] == "base_link" and three_d["followMode"] == "follow-position"
@@ -102,6 +103,59 @@ def test_layout_panels_are_the_ones_asked_for():
                    '/lce_car/rope_temperature{header.frame_id=="tube_0"}.temperature',
                    "/lce_car/ball_displacement.data[2]"):
         assert wanted in plotted
+
+
+def test_every_panel_has_a_title_under_foxgloves_current_key():
+    """Foxglove reads a panel's title from ``foxglovePanelTitle`` (the key its own exported
+    layouts carry); the units are in the titles."""
+    for name, config in panels(json.loads(LAYOUT.read_text(encoding="utf-8"))).items():
+        assert "title" not in config, name
+        assert isinstance(config.get("foxglovePanelTitle"), str) and config["foxglovePanelTitle"], name
+
+
+def test_speed_and_angular_velocity_are_on_separate_plots():
+    plots = {name: c for name, c in panels(json.loads(LAYOUT.read_text(encoding="utf-8"))).items()
+             if name.startswith("Plot!")}
+    holding = {path: name for name, c in plots.items() for path in (p["value"] for p in c["paths"])}
+    omega, v = holding["/joint_states.velocity[0]"], holding["/odom.twist.twist.linear.x"]
+    assert omega != v and len(plots[omega]["paths"]) == len(plots[v]["paths"]) == 1
+    assert "rad/s" in plots[omega]["foxglovePanelTitle"] and "m/s" in plots[v]["foxglovePanelTitle"]
+
+
+def test_the_3d_panel_follows_the_car_over_a_light_background_with_a_long_grid():
+    three_d = panels(json.loads(LAYOUT.read_text(encoding="utf-8")))["3D!lce_car"]
+    background = three_d["scene"]["backgroundColor"].lstrip("#")
+    grey = sum(int(background[i:i + 2], 16) for i in (0, 2, 4)) / (3 * 255)
+    tyre = 0.25  # the URDF's tyre (0.25, 0.25, 0.27): contrast against the background
+    assert grey - tyre > 0.5
+    grid = three_d["layers"]["grid"]
+    # the default 200 τ run goes 8.6 m along +x; the grid covers [-1, 39] m of odom
+    assert grid["frameId"] == "odom" and grid["position"][0] - 0.5 * grid["size"] <= -1.0
+    assert grid["position"][0] + 0.5 * grid["size"] >= 30.0
+
+
+def test_call_service_buttons_name_the_live_views_services_with_valid_requests():
+    from lce_car_ros.foxglove.services import BRIDGED
+
+    offered = {f"/sim_control/{b.service}": b for b in BRIDGED}
+    buttons = {name: c for name, c in panels(json.loads(LAYOUT.read_text(encoding="utf-8"))).items()
+               if name.startswith("CallService!")}
+    assert set(buttons) == {"CallService!pause", "CallService!play", "CallService!step", "CallService!reset"}
+    requests = {}
+    for name, config in buttons.items():
+        bridged = offered[config["serviceName"]]
+        payload = json.loads(config["requestPayload"])
+        request = bridged.srv.Request()
+        for field in payload:  # every field the payload names is one of the request's
+            assert hasattr(request, field), (name, field)
+        requests[name] = (bridged.service, payload)
+    assert requests["CallService!pause"] == ("set_simulation_state", {"state": {"state": 2}})
+    assert requests["CallService!play"] == ("set_simulation_state", {"state": {"state": 1}})
+    assert requests["CallService!step"][0] == "step_simulation" and requests["CallService!step"][1]["steps"] > 0
+    assert requests["CallService!reset"][0] == "reset_simulation"
+    from simulation_interfaces.msg import SimulationState
+
+    assert (SimulationState.STATE_PAUSED, SimulationState.STATE_PLAYING) == (2, 1)
 
 
 def test_setup_installs_the_layout_under_share():
@@ -120,10 +174,15 @@ def test_every_topic_of_the_layout_is_in_a_recorded_bag_with_its_type(recorded: 
     config = panels(layout)
 
     three_d = config["3D!lce_car"]
-    for name in [*three_d["topics"], "/tf"]:
-        assert topics[name].type == THREE_D[name], name
-    frames = {t.child_frame_id for t in decode(recorded.by_topic("/tf")[-1]).transforms}
-    assert three_d["followTf"] in frames and {"wheel", "tube_0", "tube_1"} <= frames
+    for name in [*three_d["topics"], "/tf", "/tf_static"]:
+        assert topics[name].type == THREE_D.get(name, THREE_D["/tf"]), name
+    moving = {t.child_frame_id for t in decode(recorded.by_topic("/tf")[-1]).transforms}
+    (static,) = recorded.by_topic("/tf_static")  # once, transient-local: a late reader still gets it
+    fixed = {t.child_frame_id for t in decode(static).transforms}
+    assert topics["/tf_static"].offered_qos[0].durability == "transient_local"
+    assert moving == {"base_link", "wheel", "rear_wheel"} and fixed == {"tube_0", "tube_1"}
+    frames = moving | fixed
+    assert three_d["followTf"] in frames
     urdf = decode(recorded.by_topic("/robot_description")[0]).data
     assert all(f'<link name="{f}">' in urdf for f in frames if f != "base_link")
 
@@ -141,6 +200,12 @@ def test_every_topic_of_the_layout_is_in_a_recorded_bag_with_its_type(recorded: 
                 assert len(values) >= len(messages) // 2 > 0, entry["value"]
                 assert all(isinstance(v, float) and math.isfinite(v) for v in values), entry["value"]
                 checked += 1
+        elif kind == "StateTransitions":
+            for entry in panel["paths"]:
+                topic, _ = split_path(entry["value"])
+                values = [v for m in recorded.by_topic(topic) for v in evaluate(entry["value"], decode(m))]
+                assert values and set(values) <= {0.0, 1.0}, entry["value"]  # lit or dark
+                checked += 1
         elif kind == "RawMessages":
             topic, _ = split_path(panel["topicPath"])
             texts = [v for m in recorded.by_topic(topic) for v in evaluate(panel["topicPath"], decode(m))]
@@ -153,4 +218,4 @@ def test_every_topic_of_the_layout_is_in_a_recorded_bag_with_its_type(recorded: 
             if kind == "DiagnosticStatusPanel":
                 assert (panel["selectedHardwareId"], panel["selectedName"]) in statuses
             checked += 1
-    assert checked == 8 + 1 + 2
+    assert checked == 8 + 2 + 1 + 2

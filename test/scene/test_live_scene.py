@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -11,9 +12,9 @@ from lce_car_ros.analysis.bag_series import RecordedRun
 from lce_car_ros.core.coupling import CoupledRun
 from lce_car_ros.core.errors import LceCarError
 from lce_car_ros.core.schema import Parameters
-from lce_car_ros.scene.frames import Quaternion, transforms
+from lce_car_ros.scene.frames import Quaternion, moving_transforms
 from lce_car_ros.scene.live import RUNNING, LiveScene
-from lce_car_ros.scene.messages import MARKERS, ROBOT_DESCRIPTION, TF, scene_records
+from lce_car_ros.scene.messages import MARKERS, ROBOT_DESCRIPTION, TF, TF_STATIC, scene_records
 from lce_car_ros.scene.state import CarState, recorded_states
 
 
@@ -57,7 +58,35 @@ def test_live_scene_gives_the_bag_readers_states_and_tf_bytes_in_any_arrival_ord
         markers = decode(in_order, "visualization_msgs/msg/MarkerArray").markers
         label = next(m for m in markers if m.ns == "label").text
         mean = Parameters().wheel_radius * (state.theta - states[0].theta) / state.t
-        assert f"v̄ = {mean:.4g} L_i/τ" in label and f"pattern: {RUNNING}" in label
+        assert f"v̄ = {mean:.4g} L_i/τ (so far)" in label and f"pattern: {RUNNING}" in label
+
+
+def test_closing_records_label_the_last_scene_exchange_with_the_runs_answer():
+    from lce_car_ros.core.limit_cycle import final_state, find_attractor
+
+    p = Parameters()
+    run = CoupledRun(p)
+    trajectory = run.run(403)
+    live = LiveScene(p, every=4)
+    assert list(live.closing_records()) == []  # no scene exchange yet: nothing to label
+    last = None
+    for step, law in zip(run.wheel_steps, run.laws, strict=True):
+        for r in [*live.add_step(step.data), *live.add_law(law.data)]:
+            if r.topic == MARKERS:
+                last = r
+    assert last is not None
+    (closing,) = live.closing_records()
+    assert closing.topic == MARKERS and closing.stamp_ns == last.stamp_ns  # exchange 400, stamped as it was
+    decode = _decoder()
+    before = decode(last.data, "visualization_msgs/msg/MarkerArray").markers
+    after = decode(closing.data, "visualization_msgs/msg/MarkerArray").markers
+    assert [(m.ns, m.id, list(m.points)) for m in before[:-1]] == [(m.ns, m.id, list(m.points)) for m in after[:-1]]
+    assert "(so far)" in before[-1].text and RUNNING in before[-1].text
+    # what lce-car analyze reports: the attractor from the final state (here 0.15 τ later: the same cycle)
+    attractor = find_attractor(p, final_state(trajectory))
+    assert attractor.converged and attractor.pattern.value == "self-propulsion"
+    assert f"v̄ = {attractor.mean_speed:.4g} L_i/τ   pattern: self-propulsion" in after[-1].text
+    assert "so far" not in after[-1].text
 
 
 def test_live_scene_refuses_a_bad_every():
@@ -77,22 +106,32 @@ def test_a_recorded_bag_holds_the_scene_topics_equal_to_the_offline_scene(ros_do
     steps = len(result.wheel_steps)
     every = recorder.DEFAULT_SCENE_EVERY
     assert steps == 61 and every == 4
-    assert counts[TF] == counts[MARKERS] == 16 and counts[ROBOT_DESCRIPTION] == 1
+    assert counts[TF] == 16 and counts[MARKERS] == 16 + 1 and counts[ROBOT_DESCRIPTION] == 1  # + the closing label
     assert bag.topics[TF].type == "tf2_msgs/msg/TFMessage"
     assert bag.topics[MARKERS].type == "visualization_msgs/msg/MarkerArray"
     assert bag.topics[ROBOT_DESCRIPTION].offered_qos[0].durability == "transient_local"
     run = load_run(tmp_path / "twin")
     offline = list(scene_records(run, every=every))
-    assert [(m.log_time, m.data) for m in bag.by_topic(TF)] == \
-        [(r.stamp_ns, r.data) for r in offline if r.topic == TF]
+    for name in (TF, TF_STATIC):  # the moving joints every 4th exchange; the fixed ones once, at k = 0
+        assert [(m.log_time, m.data) for m in bag.by_topic(name)] == \
+            [(r.stamp_ns, r.data) for r in offline if r.topic == name], name
+    assert counts[TF_STATIC] == 1 and bag.topics[TF_STATIC].offered_qos[0].durability == "transient_local"
     described = [r.data for r in offline if r.topic == ROBOT_DESCRIPTION]
     assert [m.data for m in bag.by_topic(ROBOT_DESCRIPTION)] == described
     decode = _decoder()
     unlabelled = [[m for m in decode(r.data, r.type).markers if m.ns != "label"] for r in offline if r.topic == MARKERS]
-    recorded = [[m for m in decode(m.data, "visualization_msgs/msg/MarkerArray").markers if m.ns != "label"]
-                for m in bag.by_topic(MARKERS)]
-    assert len(recorded) == len(unlabelled) == 16
-    for got, want in zip(recorded, unlabelled, strict=True):
+    arrays = [decode(m.data, "visualization_msgs/msg/MarkerArray").markers for m in bag.by_topic(MARKERS)]
+    recorded = [[m for m in markers if m.ns != "label"] for markers in arrays]
+    assert len(recorded) == len(unlabelled) + 1 == 17
+    def key(ms: list[Any]) -> list[tuple[Any, ...]]:
+        return [(m.ns, m.id, m.pose.position.x, m.color.r, m.color.b, len(m.points)) for m in ms]
+
+    assert key(recorded[-1]) == key(recorded[-2])  # the closing record: the last scene exchange again ...
+    closing = next(m.text for m in arrays[-1] if m.ns == "label")
+    offline_label = next(m.text for m in decode([r for r in offline if r.topic == MARKERS][-1].data,
+                                                "visualization_msgs/msg/MarkerArray").markers if m.ns == "label")
+    assert closing == offline_label and "so far" not in closing  # ... labelled with the run's answer, as offline
+    for got, want in zip(recorded[:-1], unlabelled, strict=True):
         assert [(m.ns, m.id, m.pose.position.x, m.color.r, m.color.b, len(m.points)) for m in got] == \
             [(m.ns, m.id, m.pose.position.x, m.color.r, m.color.b, len(m.points)) for m in want]
 
@@ -105,7 +144,7 @@ def test_live_tf_and_robot_description_follow_observer_topics(ros_domain: int):
     from lce_car_ros.scene.frames import BASE_LINK, WHEEL
 
     assert topics.TF is not None and topics.MARKERS is not None  # built into the venv (scripts/build_interfaces.py)
-    received: dict[str, list[Any]] = {"/tf": [], "/robot_description": [], "/lce_car/markers": []}
+    received: dict[str, list[Any]] = {t.name: [] for t in topics.LIVE_SCENE}
     state: dict[str, Any] = {}
     subscribe_at = 60
 
@@ -129,12 +168,13 @@ def test_live_tf_and_robot_description_follow_observer_topics(ros_domain: int):
         theta = result.wheel_steps[k][6]
         by_child = {t.child_frame_id: t for t in msg.transforms}
         assert by_child[BASE_LINK].header.frame_id == "odom"
-        assert by_child[BASE_LINK].transform.translation.x == pytest.approx(p.wheel_radius * p.length_scale * theta)
+        assert by_child[BASE_LINK].transform.translation.x == pytest.approx(
+            p.wheel_radius * p.length_scale * (theta - p.initial_angle))  # odom's origin: the start (REP 105)
         wheel = by_child[WHEEL]
         assert wheel.header.frame_id == BASE_LINK
         assert wheel.transform.rotation.y == pytest.approx(Quaternion.about_y(theta).y, abs=1e-12)
-    expected = {t.child for t in transforms(CarState(0.0, 0.0, 0.0, (0.0,) * p.tube_count, p))}
-    assert {t.child_frame_id for t in received["/tf"][-1].transforms} == expected
+    expected = {t.child for t in moving_transforms(CarState(0.0, 0.0, 0.0, (0.0,) * p.tube_count, p))}
+    assert {t.child_frame_id for t in received["/tf"][-1].transforms} == expected  # the fixed ones: /tf_static
     # the markers: every MARKERS_EVERY-th exchange from when someone listened, each the message the
     # recorder writes for that exchange (its LiveScene, fed the same wheel steps and torque laws)
     from rclpy.serialization import deserialize_message
@@ -154,3 +194,25 @@ def test_live_tf_and_robot_description_follow_observer_topics(ros_domain: int):
             if r.topic == "/lce_car/markers":
                 want[round(r.stamp_ns * 1e-9 / period_s)] = deserialize_message(r.data, MarkerArray)
     assert all(msg == want[k] for k, msg in zip(marker_ks, received["/lce_car/markers"], strict=True))
+
+
+def test_a_placed_segment_starts_the_scenes_odom_at_the_placed_wheel():
+    """After a SetEntityState the twin runs a segment from another θ(0) (its exchange 0): the
+    scene built with the start parameters puts base_link at odom x = 0 there, as /odom does."""
+    start = Parameters()
+    placed = start.replace(initial_angle=0.75 * math.pi, initial_angular_velocity=0.8)
+    first, then = CoupledRun(start), CoupledRun(placed)
+    first.run(8)
+    then.run(8)
+    live = LiveScene(start, every=4)
+    records = []
+    for run in (first, then):  # a segment, then the placed one from exchange 0
+        for step, law in zip(run.wheel_steps[:9], run.laws[:9], strict=True):
+            records += [r for r in (*live.add_step(step.data), *live.add_law(law.data)) if r.topic == TF]
+    decode = _decoder()
+    xs = [decode(r.data, "tf2_msgs/msg/TFMessage").transforms[0].transform.translation.x for r in records]
+    assert len(xs) == 6 and xs[0] == 0.0 and xs[3] == 0.0  # k = 0 of each segment
+    radius_m = start.wheel_radius * start.length_scale
+    state = CarState(0.0, then.wheel_steps[8].data[6], 0.0, (0.0, 0.0), placed)
+    theta = then.wheel_steps[8].data[6]
+    assert xs[5] == moving_transforms(state)[0].translation[0] == radius_m * (theta - 0.75 * math.pi) > 0.0

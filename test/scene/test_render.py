@@ -4,6 +4,7 @@ the hot end of the scale, the static case's frames are identical; and the GIF/MP
 from __future__ import annotations
 
 import io
+import itertools
 import math
 from pathlib import Path
 
@@ -15,13 +16,24 @@ from lce_car_ros.analysis.bag_series import RecordedRun
 from lce_car_ros.core.model import is_lit, tube_phase
 from lce_car_ros.scene.colours import COLD, HOT, temperature_colour
 from lce_car_ros.scene.geometry import CarGeometry
-from lce_car_ros.scene.render import HUB_RGB, SPOKE_RGB, ProgressBar, SideView, plan_frames, write_animation
+from lce_car_ros.scene.render import (
+    HUB_RGB,
+    SPOKE_RGB,
+    TICK_RGB,
+    ProgressBar,
+    SideView,
+    plan_frames,
+    tick_spacing,
+    write_animation,
+)
 from lce_car_ros.scene.state import CarState, recorded_states
 
 
 def centroid(image: np.ndarray, rgb: tuple[int, int, int], tolerance: int = 3) -> tuple[float, float]:
-    """(column, row) centroid of the pixels of colour ``rgb``."""
-    mask = np.all(np.abs(image.astype(int) - np.array(rgb)) <= tolerance, axis=2)
+    """(column, row) centroid of the pixels of colour ``rgb`` in the scene (left of the legend,
+    which shows the same two dots)."""
+    scene = image[:, : int(0.83 * image.shape[1])]
+    mask = np.all(np.abs(scene.astype(int) - np.array(rgb)) <= tolerance, axis=2)
     rows, cols = np.nonzero(mask)
     assert len(rows) > 20, f"colour {rgb} not found"
     return float(cols.mean()), float(rows.mean())
@@ -174,3 +186,100 @@ def test_animate_case_for_a_report(tmp_path: Path):
     assert len(at_rest) >= 3
     assert all(np.array_equal(frames[at_rest[0]][r0:r1, c0:c1], frames[j][r0:r1, c0:c1]) for j in at_rest)
     assert not np.array_equal(frames[0][r0:r1, c0:c1], frames[at_rest[0]][r0:r1, c0:c1])
+
+
+def test_the_legend_names_the_two_dots(twin_run: RecordedRun):
+    view = SideView(state_at(twin_run, 0))
+    try:
+        image = view.render(state_at(twin_run, 0))
+    finally:
+        view.close()
+    legend = image[:, int(0.83 * image.shape[1]):]
+    for rgb in (HUB_RGB, SPOKE_RGB):  # each dot's colour, to the eye, also in the legend beside its words ...
+        near = np.all(np.abs(legend.astype(int) - np.array(rgb)) <= 8, axis=2).sum()
+        exact = np.all(np.abs(legend.astype(int) - np.array(rgb)) <= 3, axis=2).sum()
+        assert near > 20 and exact == 0, rgb  # ... but not where a search for the scene's dot looks
+
+
+def tick_columns(view: SideView, image: np.ndarray, s: CarState) -> np.ndarray:
+    """Columns of the road's ticks: runs of the tick colour in a pixel row just under the road line."""
+    unit = CarGeometry.of(s.parameters).length_unit_m
+    _col, row = view.to_pixel(0.0, -0.2 * unit)
+    line = np.all(np.abs(image[round(row)].astype(int) - np.array(TICK_RGB)) <= 10, axis=1)
+    _r0, _r1, c0, c1 = view.scene_box()
+    line[:c0] = line[c1:] = False
+    cols = np.flatnonzero(line)
+    runs = np.split(cols, np.flatnonzero(np.diff(cols) > 1) + 1) if len(cols) else []
+    return np.array([r.mean() for r in runs if len(r)])
+
+
+def road_motion(states: list[CarState], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """(seen, true) per frame pair [px]: the seen shift of the road against the car's true move.
+    Seen: the smallest move that carries a tick of one frame onto a tick of the next (the eye's
+    rule of least motion, which makes the wagon-wheel effect); a tick that has just come into
+    view has only far candidates, so it does not decide."""
+    view = SideView(states[0], spacing_li=spacing)
+    try:
+        px_per_m = view.to_pixel(1.0, 0.0)[0] - view.to_pixel(0.0, 0.0)[0]
+        columns = [tick_columns(view, view.render(s), s) for s in states]
+    finally:
+        view.close()
+    unit = CarGeometry.of(states[0].parameters).length_unit_m
+    seen, true = [], []
+    for (a, b), (s0, s1) in zip(itertools.pairwise(columns), itertools.pairwise(states), strict=True):
+        assert len(a) and len(b), "no tick in view"
+        shifts = [float(c - a[np.argmin(np.abs(a - c))]) for c in b]
+        seen.append(min(shifts, key=abs))
+        true.append(-(s1.distance - s0.distance) * unit * px_per_m)  # the road moves back as the car goes
+    return np.array(seen), np.array(true)
+
+
+def test_the_road_moves_at_the_cars_true_speed_between_frames(twin_run: RecordedRun):
+    """The default animation, 10 fps in real time (τ = 0.1 s: one frame per τ, 2.2 L_i a frame)."""
+    p = twin_run.parameters
+    times = twin_run.series["t"]
+    t0, t1 = 8.0, float(times[-1])
+    plan = plan_frames(times, t0, t1, 10, (t1 - t0) * p.time_scale)
+    states = list(recorded_states(twin_run, plan.exchanges))
+    steps = np.diff([s.distance for s in states])
+    assert steps.min() > 1.5  # L_i a frame: more than a tick spacing of 1 L_i
+    spacing = tick_spacing([s.distance for s in states])
+    assert spacing >= 2.5 * steps.max()
+    seen, true = road_motion(states, spacing)
+    assert np.all(np.abs(seen - true) <= 0.2 * np.abs(true)), (seen, true)
+    # the ticks of one L_i the animation had: the wagon-wheel effect, far from the true motion
+    aliased, true_again = road_motion(states, 1.0)
+    assert np.array_equal(true, true_again)
+    assert np.median(np.abs(aliased - true) / np.abs(true)) > 0.5, (aliased, true)
+
+
+def test_tick_spacing_is_a_round_multiple_of_the_largest_step():
+    assert tick_spacing([0.0, 0.1, 0.2]) == 1.0
+    assert tick_spacing([0.0, 2.2, 4.3]) == 10.0  # 2.5 × 2.2 = 5.5 → 10
+    assert tick_spacing([0.0, 1.0, 2.9]) == 5.0
+    assert tick_spacing([0.0, 30.0]) == 100.0
+    assert tick_spacing([5.0]) == 1.0
+    assert tick_spacing([3.0, 2.0, 1.0]) == 5.0  # backwards counts too
+
+
+@pytest.mark.parametrize("suffix", [".gif", ".mp4"])
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_animation_files_get_the_users_umask(twin_run: RecordedRun, tmp_path: Path, suffix: str, umask: int):
+    """``lce-car analyze --animate`` writes through write_new_file (a mkstemp file, 0600, linked
+    into place): the file ends with the mode a plain open() would give, 0666 & ~umask, as PNGs do."""
+    import os
+    import stat
+
+    from lce_car_ros.cli._common import write_new_file
+
+    if suffix == ".mp4":
+        pytest.importorskip("imageio_ffmpeg")
+    states = list(recorded_states(twin_run, range(0, 12, 4)))
+    old = os.umask(umask)
+    try:
+        out = write_new_file(tmp_path / f"car{suffix}", lambda tmp: write_animation(states, tmp, 10, suffix))
+        plain = tmp_path / "plain"
+        plain.write_bytes(b"")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask == stat.S_IMODE(plain.stat().st_mode)

@@ -14,9 +14,19 @@ from lce_car_ros.core.model import is_lit, tube_phase
 from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.units import Scales
 from lce_car_ros.scene.colours import COLD, HOT, MIDDLE, temperature_colour
-from lce_car_ros.scene.frames import BASE_LINK, ODOM, WHEEL, frame_matrices, transforms, tube_frame
+from lce_car_ros.scene.frames import (
+    BASE_LINK,
+    ODOM,
+    REAR_WHEEL,
+    WHEEL,
+    frame_matrices,
+    moving_transforms,
+    static_transforms,
+    transforms,
+    tube_frame,
+)
 from lce_car_ros.scene.geometry import CarGeometry
-from lce_car_ros.scene.markers import MarkerType, markers, rope_length_m
+from lce_car_ros.scene.markers import TUBE_ALPHA, MarkerType, markers, rope_length_m
 from lce_car_ros.scene.state import CarState, RunLabel, recorded_states
 from lce_car_ros.scene.urdf import robot_description
 
@@ -42,7 +52,9 @@ def test_frames_follow_rep105_and_the_scales(theta: float):
     scales = Scales.of(P)
     tfs = {tf.child: tf for tf in transforms(s)}
     assert tfs[BASE_LINK].parent == ODOM and tfs[WHEEL].parent == BASE_LINK
-    assert tfs[BASE_LINK].translation == (pytest.approx(scales.metres(P.wheel_radius * theta)), 0.0, 0.0)
+    # odom's origin is where the car starts (REP 105): θ(0) = initial_angle is x = 0
+    assert tfs[BASE_LINK].translation == (
+        pytest.approx(scales.metres(P.wheel_radius * (theta - P.initial_angle))), 0.0, 0.0)
     assert tfs[WHEEL].translation[2] == pytest.approx(scales.metres(P.wheel_radius))
     poses = frame_matrices(transforms(s))
     wheel = poses[WHEEL]
@@ -105,7 +117,7 @@ def test_markers_ball_rope_zone_and_label():
     by = {(m.ns, m.id): m for m in specs}
     assert len(by) == len(specs)  # (ns, id) unique, as a MarkerArray needs
     for i, (temperature, x) in enumerate(zip(s.temperatures, s.displacements, strict=True)):
-        assert by["tubes", i].colour == temperature_colour(temperature, P.limit_temperature)
+        assert by["tubes", i].colour == temperature_colour(temperature, P.limit_temperature).with_alpha(TUBE_ALPHA)
         assert by["tubes", i].frame_id == f"tube_{i}" and by["tubes", i].type is MarkerType.CYLINDER
         assert by["balls", i].position[0] == pytest.approx((P.ball_offset + x) * P.length_scale)
         assert rope_length_m(by["ropes", i]) == pytest.approx((1 - x) * P.length_scale)
@@ -215,3 +227,51 @@ def test_the_scene_imports_no_ros():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300)
     assert out.stdout.strip() == ""
+
+
+def test_tf_and_tf_static_split_the_joints_as_robot_state_publisher_does():
+    s = state(0.7)
+    moving = moving_transforms(s)
+    fixed = static_transforms(P)
+    assert {tf.child for tf in moving} == {BASE_LINK, WHEEL, REAR_WHEEL}
+    assert [tf.child for tf in fixed] == [tube_frame(i) for i in range(P.tube_count)]
+    assert transforms(s) == (*moving, *fixed)
+    root = ET.fromstring(robot_description(P))
+    kinds = {j.get("name"): j.get("type") for j in root.findall("joint")}
+    assert {tf.child for tf in fixed} == {n for n, k in kinds.items() if k == "fixed"}
+    assert {tf.child for tf in moving} - {BASE_LINK} == {n for n, k in kinds.items() if k == "continuous"}
+
+
+@pytest.mark.parametrize("parameters", [P, Parameters(tube_count=5, mass_ratio=40.0, ball_mass=0.002)],
+                         ids=["three-tubes", "five-tubes"])
+def test_urdf_parses_with_inertials_from_the_models_masses_and_collisions(parameters: Parameters):
+    urdf = pytest.importorskip("urdf_parser_py.urdf")
+    robot = urdf.URDF.from_xml_string(robot_description(parameters))
+    links = {link.name: link for link in robot.links}
+    assert robot.get_root() == BASE_LINK and links[BASE_LINK].inertial is None  # KDL: no inertia on the root
+    wheel_kg = parameters.mass_ratio * parameters.ball_mass
+    expected = {WHEEL: wheel_kg, REAR_WHEEL: wheel_kg,
+                **{tube_frame(i): parameters.ball_mass for i in range(parameters.tube_count)}}
+    assert {name: link.inertial.mass for name, link in links.items() if link.inertial is not None} == expected
+    g = CarGeometry.of(parameters)
+    for name in expected:
+        inertial = links[name].inertial
+        i = inertial.inertia
+        tensor = np.array([[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]])
+        eigen = np.linalg.eigvalsh(tensor)
+        assert eigen.min() > 0.0, (name, eigen)  # positive definite
+        assert eigen.max() <= eigen.sum() - eigen.max() + 1e-18  # the triangle inequality of a real body
+        if name in (WHEEL, REAR_WHEEL):
+            assert i.iyy == pytest.approx(0.5 * wheel_kg * g.wheel_radius_m**2)  # a disc about its axle
+            assert inertial.origin.xyz == [0.0, 0.0, 0.0]
+        else:
+            assert inertial.origin.xyz == pytest.approx([g.ball_offset_m, 0.0, 0.0])  # the ball at ambient
+    # the model's moment about the contact points, eq. (17): 3 M R² (in m L_i²)
+    contact = sum(links[n].inertial.inertia.iyy + wheel_kg * g.wheel_radius_m**2 for n in (WHEEL, REAR_WHEEL))
+    assert contact == pytest.approx(parameters.inertia * parameters.ball_mass * g.length_unit_m**2)
+    for name in (BASE_LINK, WHEEL, REAR_WHEEL):
+        (collision,) = links[name].collisions
+        assert collision.geometry is not None
+    joints = {j.name: j for j in robot.joints}
+    assert {n: j.type for n, j in joints.items()} == {
+        WHEEL: "continuous", REAR_WHEEL: "continuous", **{tube_frame(i): "fixed" for i in range(parameters.tube_count)}}

@@ -6,8 +6,31 @@ stop (ω = 0). Inside a segment the zone of every tube and sgn(ω) are fixed, so
 * each temperature is an exact exponential, T(t) = T* + (T_s − T*) e^(−(t − t_s));
 * (θ, ω, W_drive, W_damping, W_rolling) obey a smooth ODE, integrated with DOP853 at
   ``rtol``/``atol`` (default 1e-12);
-* θ is monotone, so the next zone edge ahead is a fixed angle; edges and the stop are
-  located as terminal events (root-finding on the 7th-order dense output).
+* the segment's ODE holds while sgn(ω)·ω ≥ 0 (sgn(ω) is frozen in it), θ is monotone there,
+  and the next zone edge ahead is a fixed angle.
+
+**No crossing can be missed, whatever the step.** A crossing is decided on the step's 7th-order
+DOP853 interpolant as a whole, never on the signs at the step's ends (which miss a θ that
+overshoots an edge and comes back, or an ω that dips through 0 and back, inside one step):
+
+1. *Stop first.* s(t) = sgn(ω)·ω on the step is a polynomial of degree 7 in x = (t − t_old)/h.
+   The roots of s′ in (0, 1) (with 1) cut [0, 1] into pieces on which s is monotone, so s < 0
+   somewhere in the step iff s < 0 at one of those points, and its first zero t_stop lies in
+   the first such piece (:func:`_first_stop`, brentq there). The step is cut at t_stop.
+2. *Then the edge.* On [t_old, t_cut] (t_cut = t_stop, or the step's end) s ≥ 0, so θ is
+   monotone: the edge lies in that interval iff sgn(ω)·(θ(t_cut) − edge) ≥ 0, found by brentq.
+   An edge before the stop ends the segment there (the stop is found in the next segment).
+3. *Skipping the analysis only where it cannot matter.* With D, c from
+   :func:`~lce_car_ros.core.cycle_kernel.brake_bound`, sgn(ω)·ω̇ ≥ −(D + c s), so the exact s
+   cannot reach 0 sooner than s0 / (D + c s0) after the step's start (comparison with
+   v′ = −(D + c v): (1/c) ln(1 + c s0/D) ≥ s0/(D + c s0)). A shorter step that ends with s > 0
+   needs no interpolant; every other step is analysed as in 1.
+
+Each decision is thus exact for the interpolant whatever h is; the step size only enters
+through the interpolant's own error, which the rtol/atol control bounds (crossings closer
+than that to tangency are the only ones the tolerance decides). Stops inside a step, ω through
+0 and back, and reversals (a stop with |drive| above stiction restarts the other way from ω = 0,
+s(0) = 0 and rising) are all case 1; zone edges in either direction are case 2.
 
 At rest, the driving torque is exactly A + B e^(−s) (every T relaxes with rate 1), so the
 breakaway time is closed-form (:func:`~lce_car_ros.core.model.breakaway_delay`).
@@ -21,7 +44,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.polynomial import polynomial
 
+from lce_car_ros.core.cycle_kernel import brake_bound
 from lce_car_ros.core.errors import SolverError
 from lce_car_ros.core.model import (
     TWO_PI,
@@ -35,6 +60,9 @@ from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.solvers.base import EventKind, RunSettings, Trajectory, register
 from lce_car_ros.core.solvers.compiled import kernels
 
+_EPS = float(np.finfo(float).eps)
+_BRAKE_BOUND: Any = getattr(brake_bound, "py_func", brake_bound)  # a few numbers per segment: no numba needed
+
 
 def _next_edge(theta: float, direction: float, zone: float, phases: FloatArray) -> tuple[float, list[int]]:
     """The nearest zone edge strictly ahead of ``theta`` and the tubes whose edge it is
@@ -42,6 +70,67 @@ def _next_edge(theta: float, direction: float, zone: float, phases: FloatArray) 
     hitting = np.zeros(phases.shape[0], dtype=np.int64)
     nearest = kernels().next_edge(theta, direction, zone, phases, hitting)
     return float(nearest), [int(i) for i in range(phases.shape[0]) for _ in range(int(hitting[i]))]
+
+
+def zones_at(parameters: Parameters, theta: float) -> tuple[bool, ...]:
+    """Each tube's zone at angle θ by the paper's rule (on an edge: lit)."""
+    n = parameters.tube_count
+    return tuple(bool(kernels().is_lit(theta, TWO_PI * i / n, parameters.illumination_angle)) for i in range(n))
+
+
+def zones_ahead(parameters: Parameters, theta: float, direction: float) -> tuple[bool, ...]:
+    """The zones a wheel leaving θ in ``direction`` is in: those at the midpoint between θ and the
+    next edge ahead (:func:`_next_edge`, which skips an edge within EDGE_TOLERANCE of θ), so that
+    they agree with the edges the solver will cross, on an edge or near one."""
+    n = parameters.tube_count
+    edge, _ = _next_edge(theta, direction, parameters.illumination_angle, TWO_PI * np.arange(n) / n)
+    return zones_at(parameters, 0.5 * (theta + edge))
+
+
+def _unit_polynomial(dense: Any, component: int) -> FloatArray:
+    """The step's DOP853 interpolant of one component as ascending coefficients in x = (t − t_old)/h."""
+    poly: Any = np.zeros(1)
+    for i, f in enumerate(dense.F[::-1, component]):
+        poly = polynomial.polyadd(poly, [float(f)])
+        poly = polynomial.polymul(poly, [0.0, 1.0] if i % 2 == 0 else [1.0, -1.0])
+    return np.asarray(polynomial.polyadd(poly, [float(dense.y_old[component])]), dtype=float)
+
+
+def _first_stop(dense: Any, direction: float) -> float | None:
+    """The first time in the step at which the interpolated direction·ω goes from ≥ 0 to < 0, or None.
+
+    The candidates are the real parts of all roots of the derivative in (0, 1), and 1: between two
+    consecutive candidates the polynomial is monotone, so it is negative somewhere in the step iff
+    it is negative at a candidate, and its first zero lies in the first such bracket. "Negative"
+    is below the rounding of the polynomial's values: a start from rest (s = 0 and ṡ = 0 at the
+    breakaway) must not read as an immediate stop."""
+    poly = direction * _unit_polynomial(dense, 1)
+    roots = polynomial.polyroots(polynomial.polyder(poly)) if poly.shape[0] > 2 else np.empty(0)
+    candidates = sorted({float(r.real) for r in np.atleast_1d(roots) if 0.0 < r.real < 1.0} | {1.0})
+    noise = 16.0 * _EPS * float(np.sum(np.abs(poly)))  # the rounding of a value of the polynomial
+    before = 0.0
+    for x in candidates:
+        if float(polynomial.polyval(x, poly)) < -noise:
+            s = _root(lambda u: float(polynomial.polyval(u, poly)), before, x, rising=False)
+            return float(dense.t_old + s * (dense.t - dense.t_old))
+        before = x
+    return None
+
+
+def _distance_to(dense: Any, direction: float, edge: float) -> Any:
+    """direction · (θ(t) − edge) on the step's interpolant."""
+    return lambda s: direction * (float(dense(s)[0]) - edge)
+
+
+def _root(fn: Any, a: float, b: float, rising: bool = True) -> float:
+    """The zero of ``fn`` in [a, b], fn(a) < 0 ≤ fn(b) (``rising``) or fn(a) ≥ 0 > fn(b); brentq
+    at the tolerances of ``solve_ivp``'s event location."""
+    fa = fn(a)
+    if (fa >= 0.0) if rising else (fa <= 0.0):
+        return a
+    from scipy.optimize import brentq  # noqa: PLC0415 (lazy, as scipy.integrate)
+
+    return float(brentq(fn, a, b, xtol=4 * _EPS, rtol=4 * _EPS))
 
 
 @dataclass(frozen=True)
@@ -68,10 +157,8 @@ class WheelState:
         theta = float(parameters.initial_angle)
         moving = omega != 0.0
         direction = 1.0 if omega >= 0.0 else -1.0
-        probe = theta + (direction * 1e-9 if moving else 0.0)  # on an edge, take the zone ahead
         n = parameters.tube_count
-        phases = TWO_PI * np.arange(n) / n
-        lit = tuple(bool(kernels().is_lit(probe, float(ph), parameters.illumination_angle)) for ph in phases)
+        lit = zones_ahead(parameters, theta, direction) if moving else zones_at(parameters, theta)
         return cls(0.0, theta, omega, (0.0,) * n, lit, moving, direction)
 
 
@@ -195,8 +282,26 @@ class ReferenceRun:
             self.moving = True
             self.direction = 1.0 if drive > 0.0 else -1.0
             self._event(EventKind.START, -1)
+            self._zones_ahead()
+
+    def _zones_ahead(self) -> None:
+        """Starting to move from rest: each tube takes the zone ahead (:func:`zones_ahead`), with its
+        ENTER or EXIT event where that differs (only on an edge, where the angle alone does not
+        decide and the wheel may leave it either way)."""
+        self._set_zones(zones_ahead(self.p, self.theta, self.direction))
+
+    def _set_zones(self, zones: tuple[bool, ...]) -> None:
+        """Each tube to ``zones``, with an ENTER or EXIT event where that changes it. At rest the
+        paper's rule holds (:func:`zones_at`: on an edge, lit); a wheel that stuck exactly on an
+        edge it had just left the zone of gets it back (only there do the two rules differ)."""
+        for i, lit in enumerate(zones):
+            if lit != bool(self.lit[i]):
+                self.lit[i] = lit
+                self._event(EventKind.ENTER if lit else EventKind.EXIT, i)
 
     def _slide(self) -> None:
+        """Slide from the current state to the next zone edge, stop or ``t_end`` (module doc:
+        how no crossing can be missed, whatever the step)."""
         t_start = self.t
         target = self._targets()
         start_temps = self.temps.copy()
@@ -205,62 +310,56 @@ class ReferenceRun:
         direction = self.direction
         edge, hitting = _next_edge(self.theta, direction, self.zone, self.phases)
         rates = np.empty(5)
+        drag, damp_rate = _BRAKE_BOUND(start_temps, target, packed)
 
         def rhs(s: float, y: FloatArray) -> FloatArray:
             x = gain * (target + (start_temps - target) * math.exp(-(s - t_start)))
             wheel_rates(y[0], y[1], direction, x, packed, rates)
             return rates.copy()
 
-        def reach_edge(s: float, y: FloatArray) -> float:  # noqa: ARG001
-            return float(direction * (y[0] - edge))
-
-        def stop(s: float, y: FloatArray) -> float:  # noqa: ARG001
-            return float(direction * y[1])
-
-        events: list[Any] = [reach_edge, stop]
-        for fn, sense in zip(events, (1.0, -1.0), strict=True):
-            fn.terminal = True
-            fn.direction = sense
-        t_eval = self.sample_times[self.next_sample :]
         y0 = np.concatenate(([self.theta, self.omega], self.work))
-        from scipy.integrate import solve_ivp  # noqa: PLC0415 (lazy: scipy costs ~0.3 s of CLI start-up)
+        from scipy.integrate import DOP853  # noqa: PLC0415 (lazy: scipy costs ~0.3 s of CLI start-up)
 
-        sol = solve_ivp(
-            rhs,
-            (t_start, self.t_end),
-            y0,
-            method="DOP853",
-            rtol=self.rtol,
-            atol=self.atol,
-            events=events,
-            t_eval=t_eval,
-        )
-        self.rhs_evaluations += int(sol.nfev)
-        if sol.status < 0:
-            raise SolverError(f"reference: integration failed at t = {t_start!r}: {sol.message}")
-        times = np.asarray(sol.t, dtype=float)  # scipy returns a list when no t_eval point was reached
-        for j in range(times.shape[0]):
-            ts = float(times[j])
-            temps = target + (start_temps - target) * math.exp(-(ts - t_start))
-            self.samples.append(self._row(ts, sol.y[0, j], sol.y[1, j], sol.y[2:, j], temps))
-        self.next_sample += times.shape[0]
-
-        fired = [k for k in range(2) if sol.t_events[k].size]
-        if not fired:
-            y_end = sol.y[:, -1] if times.size else y0
-            self.t = self.t_end
-            self.theta, self.omega = float(y_end[0]), float(y_end[1])
-            self.work = np.array(y_end[2:], dtype=float)
-            self.temps = target + (start_temps - target) * math.exp(-(self.t - t_start))
-            return
-        which = min(fired, key=lambda k: float(sol.t_events[k][0]))
-        t_hit = float(sol.t_events[which][0])
-        y_hit = sol.y_events[which][0]
+        solver = DOP853(rhs, t_start, y0, self.t_end, rtol=self.rtol, atol=self.atol)
+        which, t_hit = -1, self.t_end
+        y_hit: FloatArray = y0
+        while solver.status == "running":
+            solver.step()
+            if solver.status == "failed":
+                self.rhs_evaluations += int(solver.nfev)
+                raise SolverError(f"reference: integration failed at t = {solver.t!r}: step size too small")
+            t_old, t_new = float(solver.t_old), float(solver.t)
+            dense: Any = None
+            t_cut = t_new
+            speed_old = direction * float(solver.y_old[1])
+            # no stop possible in the step: sgn(ω)·ω cannot reach 0 sooner than s0 / (D + c s0)
+            safe = speed_old > 0.0 and t_new - t_old < speed_old / (drag + damp_rate * speed_old)
+            if not (safe and direction * float(solver.y[1]) > 0.0):
+                dense = solver.dense_output()
+                stop_at = _first_stop(dense, direction)
+                if stop_at is not None:
+                    which, t_cut = 1, stop_at
+            y_cut = solver.y if t_cut == t_new else dense(t_cut)
+            if direction * (float(y_cut[0]) - edge) >= 0.0:  # θ is monotone up to t_cut: crossed iff past it there
+                if dense is None:
+                    dense = solver.dense_output()
+                t_cut = _root(_distance_to(dense, direction, edge), t_old, t_cut)
+                which = 0
+            if which >= 0:
+                t_hit, y_hit = t_cut, np.asarray(dense(t_cut), dtype=float)
+            elif t_new >= self.t_end:
+                t_hit, y_hit = t_new, np.asarray(solver.y, dtype=float)
+            self._sample(t_hit if which >= 0 else t_new, dense, solver, target, start_temps, t_start)
+            if which >= 0:
+                break
+        self.rhs_evaluations += int(solver.nfev)
         self.t = t_hit
         self.theta = float(y_hit[0])
         self.omega = float(y_hit[1])
         self.work = np.array(y_hit[2:], dtype=float)
         self.temps = target + (start_temps - target) * math.exp(-(t_hit - t_start))
+        if which < 0:
+            return
         if which == 0:
             self.theta = edge
             for i in hitting:
@@ -273,8 +372,27 @@ class ReferenceRun:
             if abs(drive) > self.p.stiction_torque:
                 self.direction = 1.0 if drive > 0.0 else -1.0
                 self._event(EventKind.START, -1)
+                self._zones_ahead()
             else:
                 self.moving = False
+                self._set_zones(zones_at(self.p, self.theta))
+
+    def _sample(self, t_to: float, dense: Any, solver: Any, target: FloatArray,
+                start_temps: FloatArray, t_start: float) -> None:
+        """Store the samples due up to ``t_to`` (within the last step) from the step's dense output."""
+        j = self.next_sample
+        while j < len(self.sample_times) and self.sample_times[j] <= t_to:
+            j += 1
+        if j == self.next_sample:
+            return
+        if dense is None:
+            dense = solver.dense_output()
+        for sample_t in self.sample_times[self.next_sample : j]:
+            ts = float(sample_t)
+            y = dense(ts) if ts != float(solver.t) else solver.y
+            temps = target + (start_temps - target) * math.exp(-(ts - t_start))
+            self.samples.append(self._row(ts, float(y[0]), float(y[1]), np.asarray(y[2:], dtype=float), temps))
+        self.next_sample = j
 
 
 register(ReferenceSolver())

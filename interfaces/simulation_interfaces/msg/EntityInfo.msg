@@ -1,0 +1,4 @@
+# An entity's type and description.
+EntityCategory category
+string description             # optional, human-readable
+string[] tags                  # optional

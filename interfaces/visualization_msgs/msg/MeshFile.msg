@@ -1,2 +1,0 @@
-string filename
-uint8[] data

@@ -1,2 +1,0 @@
-float32 u
-float32 v

@@ -1,0 +1,1 @@
+"""Estimation: fit the model to a measured run, track a running car (ROS-free)."""
