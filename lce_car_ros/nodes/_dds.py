@@ -3,12 +3,15 @@
 An environment variable the user set is never overridden (docs/twin.md, its opening section):
 
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``: discovery and traffic on loopback only.
-* ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: Fast DDS over UDP on loopback, without its shared-memory
-  transport. With shared memory, a SIGKILLed peer stalled a surviving node's process (its
-  liveliness too) for 1–3 s, so the peer watch named the missing node late or not at all: the
-  engine-kill test failed in 5 of 83 runs with shared memory and in none of 31 with UDP only
-  (both on an otherwise idle machine; beside a full test run, UDP only still failed 2 of 5 by
-  late detection, 1.0 and 1.2 s).
+* ``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``: Fast DDS's built-in transports cut to UDP, without its
+  shared-memory transport. **It has no effect under ``LOCALHOST``**: rmw_fastrtps (Jazzy) then
+  turns the built-in transports off and configures its own, a shared-memory one and UDPv4 on
+  127.0.0.1. Measured 2026-12-22: with ``LOCALHOST`` a node has its ``dds.shm.<port>`` threads and
+  /dev/shm its ``fastrtps_*`` segments with this variable set or not; in a private network
+  namespace with the range unset or ``SUBNET`` the variable removes them. So it applies only
+  where the user chose another range. (It was set because the engine-kill test failed in 5 of
+  83 runs and then in none of 31; both series ran under ``LOCALHOST``, so both had shared
+  memory, and that difference was not the transport's: docs/faults.md, "Killing a node".)
 * ``FASTRTPS_DEFAULT_PROFILES_FILE`` = :data:`PROFILE` (unless it or ``FASTDDS_DEFAULT_PROFILES_FILE``
   is set): a participant lease of 3 s instead of Fast DDS's 20 s. A SIGKILLed reader (a standalone
   recorder) stayed matched for the whole lease; once the twin's keep-last histories (5000
