@@ -161,29 +161,40 @@ def rope_tension(temperature: FloatArray | float, parameters: Parameters) -> Flo
     return parameters.spring_stiffness * parameters.displacement_gain * np.asarray(temperature)
 
 
-def breakaway_delay(
-    theta: float, temperature: FloatArray, lit: npt.NDArray[np.bool_], parameters: Parameters
-) -> float:
-    """Time until a wheel at rest at ``theta`` breaks free, or ``inf`` if it never does.
+@njit(cache=True)
+def packed_breakaway_delay(theta: float, temperature: FloatArray, target: FloatArray, packed: FloatArray,
+                           phases: FloatArray) -> float:
+    """Time [τ] until a wheel at rest at ``theta`` breaks free, ``inf`` if it never does, 0 if it
+    is free now; ``target`` is each T_i's relaxation target (T0 lit, 0 dark), shapes ``(n,)``.
 
-    At rest, every T_i relaxes with rate 1 towards T0 (lit) or 0 (dark), so the driving
-    torque is exactly A + B e^(−s); it breaks free when |A + B e^(−s)| exceeds 2 g δ M.
+    At rest, every T_i relaxes with rate 1 towards its target, so the driving torque is exactly
+    A + B e^(−s); it breaks free when |A + B e^(−s)| exceeds 2 g δ M.
     """
-    n = temperature.shape[0]
-    phases = TWO_PI * np.arange(n) / n
-    weights = parameters.gravity * parameters.displacement_gain * np.cos(
-        0.5 * parameters.illumination_angle - theta - phases
-    )
-    target = np.where(lit, parameters.limit_temperature, 0.0)
-    a = float(np.dot(weights, target))
-    b = float(np.dot(weights, temperature - target))
-    threshold = parameters.stiction_torque
+    half_zone = 0.5 * packed[P_ZONE_ANGLE]
+    a = 0.0
+    b = 0.0
+    for i in range(temperature.shape[0]):
+        w = packed[P_GRAVITY] * packed[P_GAIN] * math.cos(half_zone - theta - phases[i])
+        a += w * target[i]
+        b += w * (temperature[i] - target[i])
+    threshold = packed[P_STICTION]
     if abs(a + b) > threshold:
         return 0.0
     if abs(a) <= threshold or b == 0.0:
         return math.inf
     decay = (math.copysign(threshold, a) - a) / b  # e^(−s) at breakaway, in (0, 1)
     return -math.log(decay) if 0.0 < decay < 1.0 else math.inf
+
+
+def breakaway_delay(
+    theta: float, temperature: FloatArray, lit: npt.NDArray[np.bool_], parameters: Parameters
+) -> float:
+    """:func:`packed_breakaway_delay` with each tube's zone given by ``lit`` (shape ``(n,)``)."""
+    n = temperature.shape[0]
+    phases = TWO_PI * np.arange(n) / n
+    target = np.where(lit, parameters.limit_temperature, 0.0)
+    return float(packed_breakaway_delay(float(theta), np.ascontiguousarray(temperature, dtype=np.float64),
+                                        target, pack(parameters), phases))
 
 
 @njit(cache=True)

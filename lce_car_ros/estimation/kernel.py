@@ -38,6 +38,7 @@ from lce_car_ros.core.model import (
     FloatArray,
     damping_coefficient,
     hermite_stop,
+    packed_breakaway_delay,
     phased_gravity_torque,
     sliding_rates,
     tube_phase,
@@ -127,25 +128,6 @@ def _relax(temps: FloatArray, target: FloatArray, s: float) -> None:
 
 
 @njit(cache=True)
-def _breakaway(theta: float, temps: FloatArray, target: FloatArray, packed: FloatArray, phases: FloatArray) -> float:
-    """Delay until a wheel at rest at θ breaks free (inf if never); negative 0 if it is already free."""
-    half_zone = 0.5 * packed[P_ZONE_ANGLE]
-    a = 0.0
-    b = 0.0
-    for i in range(temps.shape[0]):
-        w = packed[P_GRAVITY] * packed[P_GAIN] * math.cos(half_zone - theta - phases[i])
-        a += w * target[i]
-        b += w * (temps[i] - target[i])
-    threshold = packed[P_STICTION]
-    if abs(a + b) > threshold:
-        return 0.0
-    if abs(a) <= threshold or b == 0.0:
-        return math.inf
-    decay = (math.copysign(threshold, a) - a) / b
-    return -math.log(decay) if 0.0 < decay < 1.0 else math.inf
-
-
-@njit(cache=True)
 def _drive_at_rest(theta: float, temps: FloatArray, packed: FloatArray, phases: FloatArray) -> float:
     n = temps.shape[0]
     xs = np.empty(n)
@@ -185,7 +167,7 @@ def advance(packed: FloatArray, carry: FloatArray, temps: FloatArray, dt: float,
             if remaining <= 0.0:
                 break
             if not moving:
-                delay = _breakaway(theta, temps, target, packed, phases)
+                delay = packed_breakaway_delay(theta, temps, target, packed, phases)
                 if delay >= remaining:
                     _relax(temps, target, remaining)
                     remaining = 0.0
@@ -228,7 +210,7 @@ def advance(packed: FloatArray, carry: FloatArray, temps: FloatArray, dt: float,
                 theta = th_p
                 omega = 0.0
                 moving = False
-                if _breakaway(theta, temps, target, packed, phases) == 0.0:  # reverses at once
+                if packed_breakaway_delay(theta, temps, target, packed, phases) == 0.0:  # reverses at once
                     moving = True
                     direction = 1.0 if _drive_at_rest(theta, temps, packed, phases) > 0.0 else -1.0
                     _next_edges(theta, direction, lit, phases, zone, edges)
