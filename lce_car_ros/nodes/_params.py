@@ -37,7 +37,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.parameter import Parameter
 
 from lce_car_ros.core.errors import ParameterError, shown
-from lce_car_ros.core.schema import Kind, Node, Parameters, ParameterSpec, owned_by, spec
+from lce_car_ros.core.schema import SCHEMA, Kind, Node, Parameters, ParameterSpec, owned_by, spec
 
 EXCHANGE_KEY = "lce_car.exchange"
 REVISION_KEY = "lce_car.revision"
@@ -87,6 +87,15 @@ def static_types(node: Any, names: Iterable[str]) -> None:
         static.dynamic_typing = False
         value = s.coerce(node.get_parameter(name).value)
         node.set_descriptor(name, static, to_value_msg(value))
+
+
+def declare_schema(node: Any) -> Parameters:
+    """Declare every schema group on ``node`` (a node outside the lockstep: the stand-in car, the
+    tracker), each with its descriptor and its type fixed (:func:`static_types`); their values."""
+    for s in SCHEMA:
+        node.declare_parameter(s.name, s.default, descriptor(s))
+    static_types(node, (s.name for s in SCHEMA))
+    return Parameters.from_mapping({s.name: node.get_parameter(s.name).value for s in SCHEMA})
 
 
 def type_refusal(node: Any, p: Any) -> str | None:

@@ -32,10 +32,10 @@ from rclpy.utilities import try_shutdown
 from sensor_msgs.msg import JointState
 
 from lce_car_ros.core.errors import LceCarError
-from lce_car_ros.core.schema import SCHEMA, Parameters
+from lce_car_ros.core.schema import Parameters
 from lce_car_ros.estimation.sensor import Encoder
 from lce_car_ros.estimation.synthetic import EncoderCar
-from lce_car_ros.nodes._params import as_float_if_exact, descriptor, guard_parameter_services, static_types, validate
+from lce_car_ros.nodes._params import as_float_if_exact, declare_schema, guard_parameter_services, validate
 
 N = TypeVar("N", bound=Node)
 MAX_BURST = 200  # readings published in one timer turn at most (a stalled machine catches up slowly)
@@ -46,13 +46,10 @@ OTHER = {"topic": "/car/joint_states", "joint": "wheel", "seed": 0, "speed": 1.0
 class StandInCar(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("stand_in_car", **kwargs)
-        for s in SCHEMA:
-            self.declare_parameter(s.name, s.default, descriptor(s))
-        static_types(self, (s.name for s in SCHEMA))
+        self.parameters = declare_schema(self)
         for name, value in {**ENCODER, **OTHER}.items():
             read_only = name in ("encoder_rate", "topic", "joint", "seed", "speed", "duration")
             self.declare_parameter(name, value, ParameterDescriptor(name=name, read_only=read_only))
-        self.parameters = Parameters.from_mapping({s.name: self.get_parameter(s.name).value for s in SCHEMA})
         self.encoder = self._encoder({})
         self.add_pre_set_parameters_callback(
             lambda ps: as_float_if_exact(ps, frozenset({"encoder_noise", "encoder_offset"})))

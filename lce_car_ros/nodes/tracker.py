@@ -37,7 +37,7 @@ from sensor_msgs.msg import JointState, Temperature
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from lce_car_ros.core.errors import LceCarError
-from lce_car_ros.core.schema import SCHEMA, Parameters
+from lce_car_ros.core.schema import Parameters
 from lce_car_ros.core.units import Scales
 from lce_car_ros.estimation.filter import (
     DEFAULT_MEMBERS,
@@ -48,7 +48,7 @@ from lce_car_ros.estimation.filter import (
     InnovationMonitor,
 )
 from lce_car_ros.estimation.sensor import Encoder, effective_variance
-from lce_car_ros.nodes._params import descriptor, static_types
+from lce_car_ros.nodes._params import declare_schema
 
 STATUS_NAME = "lce_car/tracker"
 FORECAST_EVERY = 50  # readings between two forecasts
@@ -97,12 +97,9 @@ class Summary:
 class Tracker(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("tracker", **kwargs)
-        for s in SCHEMA:
-            self.declare_parameter(s.name, s.default, descriptor(s))
-        static_types(self, (s.name for s in SCHEMA))
+        self.base = declare_schema(self)
         for name, value in OPTIONS.items():
             self.declare_parameter(name, value, ParameterDescriptor(name=name, read_only=True))
-        self.base = Parameters.from_mapping({s.name: self.get_parameter(s.name).value for s in SCHEMA})
         self.opt = {name: self.get_parameter(name).value for name in OPTIONS}
         self.free = tuple(n.strip() for n in str(self.opt["free"]).split(",") if n.strip())
         for name in self.free:
